@@ -1,0 +1,1 @@
+"""Rolling-tire state from the elastically supported cylindrical shell analog."""
