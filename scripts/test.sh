@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Set up the venv (scripts/setup_venv.sh) and run the whole test suite against the INSTALLED
+# package. Extra arguments go to pytest, e.g. `bash scripts/test.sh -k layout`.
+set -euo pipefail
+
+repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${TIRE_SHELL_VENV:-${repo_root}/.venv}"
+case "${venv}" in /*) ;; *) venv="${PWD}/${venv}" ;; esac
+export TIRE_SHELL_VENV="${venv}"
+
+# DDS stays on this machine: loopback only, and a domain of our own unless the caller chose one.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+# Tells test_installed.py that this run must import the package from the venv's site-packages.
+export TIRE_SHELL_INSTALLED_TEST=1
+
+bash "${repo_root}/scripts/setup_venv.sh"
+
+printf 'test: pytest on %s/test (ROS_DOMAIN_ID=%s, venv %s)\n' \
+  "${repo_root}" "${ROS_DOMAIN_ID}" "${venv}"
+cd "${repo_root}"
+# The venv's pytest binary with importlib import mode: neither the repo root nor test/ is put
+# on sys.path, so `import tire_shell_ros` resolves to the installed copy in site-packages.
+# Any nonzero exit (failures, errors, or 5 = no test collected) fails the run.
+status=0
+"${venv}/bin/pytest" --import-mode=importlib -p no:cacheprovider -ra \
+  --rootdir="${repo_root}" "${repo_root}/test" "$@" || status=$?
+if [ "${status}" -ne 0 ]; then
+  printf 'test: FAILED (pytest exit %s)\n' "${status}" >&2
+fi
+exit "${status}"
