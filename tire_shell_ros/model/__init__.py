@@ -1,0 +1,12 @@
+"""The report's rolling shell analog: pure numpy/scipy math, no ROS, no files."""
+
+from tire_shell_ros.model.contact_patch import LOSS_LAWS, STRUCTURAL, VISCOUS
+from tire_shell_ros.model.flags import Flag, flag_names
+from tire_shell_ros.model.solve import (
+    contact_onset_deflection, FIELD_UNITS, Solution, SOLUTION_FIELDS, solve)
+from tire_shell_ros.model.tire import Tire
+
+__all__ = [
+    'contact_onset_deflection', 'FIELD_UNITS', 'Flag', 'flag_names', 'LOSS_LAWS', 'Solution',
+    'SOLUTION_FIELDS', 'solve', 'STRUCTURAL', 'Tire', 'VISCOUS',
+]

@@ -1,0 +1,189 @@
+"""The contact patch: the shell lying on the plane (Eq. 24) and the pressure that holds it
+there (Eq. 22). Edges are the first zeros of Pθ going out from θ = 0 on each side.
+
+Angles are measured from the point under the axle, positive forward (θ > 0, Fig. 4). Each side
+is handled as a function of the magnitude u = |θ| with ``side`` = +1 (forward) or -1 (aft):
+the even part of Eq. 22 is the same on both sides and the loss term changes sign.
+"""
+
+import numpy as np
+
+VISCOUS = 'viscous'
+STRUCTURAL = 'structural'
+LOSS_LAWS = (VISCOUS, STRUCTURAL)
+
+# Edges are searched on u in (0, U_MAX]; sec(u) and its derivatives blow up at π/2.
+U_MAX = 1.45
+SCAN_POINTS = 40
+
+
+def plane_shape(theta, cos_theta0):
+    """Shell deflection on the plane and its derivatives, Eqs. 24-27 (plus the 3rd and 5th).
+
+    Parameters
+    ----------
+    theta : array_like
+        Angle from the axle's vertical [rad].
+    cos_theta0 : array_like
+        cos θ0 of the deflection (Fig. 4).
+
+    Returns
+    -------
+    tuple of ndarray
+        z̄, z̄', z̄'', z̄''', z̄'''', z̄''''' (dimensionless, per radian^k).
+    """
+    sec = 1.0 / np.cos(theta)
+    tan = np.tan(theta)
+    sec2 = sec * sec
+    r = cos_theta0 * sec
+    z0 = r - 1.0                                            # Eq. 24
+    z1 = r * tan                                            # Eq. 25
+    z2 = r * (2.0 * sec2 - 1.0)                             # Eq. 26: (1 + sin²)/cos²
+    z3 = r * tan * (6.0 * sec2 - 1.0)                       # d/dθ of Eq. 26
+    z4 = r * ((24.0 * sec2 - 20.0) * sec2 + 1.0)            # Eq. 27: (5 + 18 sin² + sin⁴)/cos⁴
+    z5 = r * tan * ((120.0 * sec2 - 60.0) * sec2 + 1.0)     # d/dθ of Eq. 27
+    return z0, z1, z2, z3, z4, z5
+
+
+def static_offset(WA, KA, PA):
+    """The constant WA·(1 + PA/(1 + KA)) of Eq. 22 (centrifugal load on the inflated shell)."""
+    return WA * (1.0 + PA / (1.0 + KA))
+
+
+def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivative=False):
+    """Pθ on one side of the patch, Eq. 22 solved for the right-hand side with Eq. 24 imposed.
+
+    Parameters
+    ----------
+    u : array_like
+        |θ| [rad], >= 0.
+    side : float or array_like
+        +1 forward, -1 aft.
+    cos_theta0, WA, KA, offset : array_like
+        cos θ0, WA, KA and ``static_offset(WA, KA, PA)``.
+    loss_coeff : array_like
+        Viscous: CWA (Eq. 18). Structural: g·KA for Ω > 0 and 0 at rest (Eq. 63).
+    loss : str
+        ``'viscous'`` or ``'structural'``.
+    derivative : bool
+        Also return dPθ/du.
+
+    Returns
+    -------
+    ndarray or tuple of ndarray
+        Pθ (dimensionless; times E·h·α²/a it is a pressure), and dPθ/du when asked.
+    """
+    z0, z1, z2, z3, z4, z5 = plane_shape(u, cos_theta0)
+    # Eq. 22: Pθ = -[z'''' + (2+WA) z'' - CWA z' + (1+KA-WA) z - WA(1 + PA/(1+KA))].
+    even = -(z4 + (2.0 + WA) * z2 + (1.0 + KA - WA) * z0) + offset
+    if loss == VISCOUS:
+        odd = loss_coeff * z1                    # +CWA·z̄'(θ): z̄' is odd, so side·z̄'(u)
+        d_odd = loss_coeff * z2
+    else:
+        # Eq. 63-64: the loss pressure is g·KA·|z̄| against the motion; sign(z̄') = side.
+        odd = loss_coeff * np.abs(z0)
+        d_odd = loss_coeff * np.sign(z0) * z1
+    value = even + side * odd
+    if not derivative:
+        return value
+    d_even = -(z5 + (2.0 + WA) * z3 + (1.0 + KA - WA) * z1)
+    return value, d_even + side * d_odd
+
+
+def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
+    """First zero of Pθ going out from θ = 0 on one side (Section IV).
+
+    A coarse scan brackets the first sign change, then safeguarded Newton (bisection when a
+    step leaves the bracket) converges to ~1e-13 rad.
+
+    Returns
+    -------
+    edge : ndarray
+        |θ| of the edge [rad]; 0 where Pθ(0±) <= 0 on that side; NaN where no zero was found
+        before ``U_MAX``.
+    found : ndarray of bool
+        False where the scan found no sign change.
+    """
+    shape = np.broadcast(cos_theta0, WA, KA, offset, loss_coeff).shape
+    args = [np.broadcast_to(np.asarray(a, dtype=float), shape).ravel()
+            for a in (cos_theta0, WA, KA, offset, loss_coeff)]
+    n = args[0].size
+    start = side_pressure(np.zeros(n), side, *args[:4], args[4], loss)
+    lo = np.zeros(n)
+    hi = np.full(n, np.nan)
+    open_ = start > 0.0
+    grid = np.linspace(0.0, U_MAX, SCAN_POINTS + 1)[1:]
+    prev = 0.0
+    for u_k in grid:
+        idx = np.nonzero(open_)[0]
+        if idx.size == 0:
+            break
+        value = side_pressure(np.full(idx.size, u_k), side,
+                              *(a[idx] for a in args[:4]), args[4][idx], loss)
+        crossed = value <= 0.0
+        hit = idx[crossed]
+        lo[hit] = prev
+        hi[hit] = u_k
+        open_[hit] = False
+        prev = u_k
+    found = np.isfinite(hi) | (start <= 0.0)
+    edge = np.where(start <= 0.0, 0.0, np.nan)
+    work = np.nonzero(np.isfinite(hi))[0]
+    if work.size:
+        edge[work] = _newton_in_bracket(lo[work], hi[work], side,
+                                        [a[work] for a in args], loss)
+    return edge.reshape(shape), found.reshape(shape)
+
+
+def _newton_in_bracket(lo, hi, side, args, loss, tol=1e-13, max_iter=80):
+    """Vectorized safeguarded Newton for Pθ(u) = 0 with Pθ(lo) > 0 >= Pθ(hi)."""
+    u = 0.5 * (lo + hi)
+    active = np.arange(u.size)
+    for _ in range(max_iter):
+        a = [x[active] for x in args]
+        value, slope = side_pressure(u[active], side, *a[:4], a[4], loss, derivative=True)
+        lo_a, hi_a = lo[active], hi[active]
+        positive = value > 0.0
+        lo_a = np.where(positive, u[active], lo_a)
+        hi_a = np.where(positive, hi_a, u[active])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            step = value / slope
+        candidate = u[active] - step
+        bad = ~np.isfinite(candidate) | (candidate <= lo_a) | (candidate >= hi_a)
+        new_u = np.where(bad, 0.5 * (lo_a + hi_a), candidate)
+        lo[active], hi[active] = lo_a, hi_a
+        done = (np.abs(new_u - u[active]) < tol) | (hi_a - lo_a < tol)
+        u[active] = new_u
+        active = active[~done]
+        if active.size == 0:
+            break
+    return u
+
+
+def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, iterations=48):
+    """Maximum of Pθ over 0 <= u <= edge on one side, by golden-section search.
+
+    Pθ is unimodal on each side (the loss term is the only odd part); searching the sides apart
+    also handles the structural law, whose loss term jumps at θ = 0.
+    """
+    inv_phi = (np.sqrt(5.0) - 1.0) / 2.0
+    a = np.zeros_like(edge)
+    b = np.where(np.isfinite(edge), edge, 0.0)
+    args = (cos_theta0, WA, KA, offset, loss_coeff)
+    c = b - inv_phi * (b - a)
+    d = a + inv_phi * (b - a)
+    fc = side_pressure(c, side, *args[:4], args[4], loss)
+    fd = side_pressure(d, side, *args[:4], args[4], loss)
+    for _ in range(iterations):
+        left = fc > fd           # the maximum lies in [a, d]: drop (d, b]; else drop [a, c)
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        x_eval = np.where(left, b - inv_phi * (b - a), a + inv_phi * (b - a))
+        f_eval = side_pressure(x_eval, side, *args[:4], args[4], loss)
+        c, fc, d, fd = (np.where(left, x_eval, d), np.where(left, f_eval, fd),
+                        np.where(left, c, x_eval), np.where(left, fc, f_eval))
+    u_best = 0.5 * (a + b)
+    f_best = side_pressure(u_best, side, *args[:4], args[4], loss)
+    # The ends count too: at u = 0+ (structural jump) the maximum can sit on the boundary.
+    f_zero = side_pressure(np.zeros_like(u_best), side, *args[:4], args[4], loss)
+    return np.maximum(f_best, f_zero)

@@ -1,0 +1,246 @@
+"""Solve the rolling shell at arrays of operating points: every quantity the report defines.
+
+Inputs broadcast against each other; each output is an array of the broadcast shape. Invalid
+inputs give NaN outputs and ``Flag.INPUT_INVALID``; nothing raises in the middle of a vector.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from tire_shell_ros.model import contact_patch, free_wave
+from tire_shell_ros.model.flags import Flag
+from tire_shell_ros.model.groups import dimensionless_groups, omega_from_WA
+
+# Above this θ0 the flattened arc is no tire deflection any more (and sec θ grows fast).
+MAX_THETA0 = 1.2
+
+SOLUTION_FIELDS = (
+    'omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'theta0',
+    'theta_fwd', 'theta_aft', 'x_fwd_m', 'x_aft_m',
+    'load_N', 'drag_N', 'moment_Nm', 'max_pressure_Pa',
+    'shear_fwd_N', 'shear_aft_N',
+    'decay_d', 'decay_d_aft', 'wavenumber_fwd', 'wavenumber_aft', 'critical_speed_mps',
+    'Omega', 'WA', 'CWA', 'KA', 'PA', 'alpha2', 'c_bar', 'flags',
+)
+
+FIELD_UNITS = {
+    'omega_rad_s': 'rad/s', 'speed_mps': 'm/s', 'deflection_m': 'm', 'pressure_Pa': 'Pa',
+    'theta0': 'rad', 'theta_fwd': 'rad', 'theta_aft': 'rad', 'x_fwd_m': 'm', 'x_aft_m': 'm',
+    'load_N': 'N', 'drag_N': 'N', 'moment_Nm': 'N*m', 'max_pressure_Pa': 'Pa',
+    'shear_fwd_N': 'N', 'shear_aft_N': 'N', 'decay_d': '1/rad', 'decay_d_aft': '1/rad',
+    'wavenumber_fwd': '1/rad', 'wavenumber_aft': '1/rad', 'critical_speed_mps': 'm/s',
+    'Omega': '1', 'WA': '1', 'CWA': '1', 'KA': '1', 'PA': '1', 'alpha2': '1', 'c_bar': '1',
+    'flags': 'bitmask',
+}
+
+
+@dataclasses.dataclass
+class Solution:
+    """Every output at every operating point (arrays of one shape). Units in ``FIELD_UNITS``.
+
+    ``theta_fwd``/``theta_aft`` are magnitudes [rad]; ``x_fwd_m`` > 0 is ahead of the axle and
+    ``x_aft_m`` < 0 behind it (REP 103: x forward). ``drag_N`` > 0 resists forward rolling.
+    For the structural law ``CWA`` is the forward free region's viscous equivalent (Eq. 64) and
+    ``decay_d_aft`` the aft side's own decay; for the viscous law both sides share ``decay_d``.
+    """
+
+    omega_rad_s: np.ndarray
+    speed_mps: np.ndarray
+    deflection_m: np.ndarray
+    pressure_Pa: np.ndarray
+    theta0: np.ndarray
+    theta_fwd: np.ndarray
+    theta_aft: np.ndarray
+    x_fwd_m: np.ndarray
+    x_aft_m: np.ndarray
+    load_N: np.ndarray
+    drag_N: np.ndarray
+    moment_Nm: np.ndarray
+    max_pressure_Pa: np.ndarray
+    shear_fwd_N: np.ndarray
+    shear_aft_N: np.ndarray
+    decay_d: np.ndarray
+    decay_d_aft: np.ndarray
+    wavenumber_fwd: np.ndarray
+    wavenumber_aft: np.ndarray
+    critical_speed_mps: np.ndarray
+    Omega: np.ndarray
+    WA: np.ndarray
+    CWA: np.ndarray
+    KA: np.ndarray
+    PA: np.ndarray
+    alpha2: np.ndarray
+    c_bar: np.ndarray
+    flags: np.ndarray
+
+    def as_dict(self):
+        """Return {field: array} in ``SOLUTION_FIELDS`` order."""
+        return {name: getattr(self, name) for name in SOLUTION_FIELDS}
+
+
+def loss_coefficient(tire, loss, omega_rad_s, CWA):
+    """The loss term's coefficient in Eq. 22 (viscous CWA) or Eq. 63 (structural g·KA)."""
+    if loss == contact_patch.VISCOUS:
+        return CWA
+    if loss == contact_patch.STRUCTURAL:
+        # Rate independent: the same at every speed above zero, absent at rest (Eq. 56).
+        return np.where(np.asarray(omega_rad_s) > 0.0, tire.structural_g * tire.KA, 0.0)
+    raise ValueError(f'loss must be one of {contact_patch.LOSS_LAWS}, not {loss!r}')
+
+
+def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
+    """cos θ0 at which the patch appears on the forward side: Pθ(0+) = 0 (Eq. 22, Eq. 24).
+
+    At θ = 0, z̄ = cos θ0 - 1, z̄'' = cos θ0, z̄'''' = 5 cos θ0 and z̄' = 0, so Pθ(0+) is linear
+    in cos θ0. Contact needs cos θ0 below the returned value (>= 1: contact at any deflection).
+    """
+    KA = tire.KA
+    extra = loss_coeff if loss == contact_patch.STRUCTURAL else 0.0 * loss_coeff
+    return (1.0 + KA + WA * PA / (1.0 + KA) + extra) / (8.0 + KA + extra)
+
+
+def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
+    """Smallest deflection H [m] with a contact patch at (Ω, p0); 0 where any deflection has one."""
+    groups = dimensionless_groups(tire, np.abs(omega_rad_s), pressure_Pa)
+    coeff = loss_coefficient(tire, loss, np.abs(omega_rad_s), groups['CWA'])
+    c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeff, loss)
+    return tire.outer_radius_m * (1.0 - np.minimum(c_on, 1.0))
+
+
+def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
+          include_shear=False):
+    """Solve the report's model at operating points.
+
+    Parameters
+    ----------
+    tire : Tire
+        Shell constants.
+    omega_rad_s : array_like
+        Wheel angular speed Ω [rad/s]; V = Ω·a0. Negative values are solved as |Ω| and flagged.
+    deflection_m : array_like
+        Tire deflection H [m] against the plane, H = a0·(1 - cos θ0).
+    pressure_Pa : array_like, optional
+        Inflation pressure p0 [Pa]; default the tire's.
+    loss : {'viscous', 'structural'}
+        Loss law: viscous (sections III-VI) or structural / hysteresis (section VII).
+    include_shear : bool
+        Add the edge shear mismatch Q_F, Q_A (Eqs. 49-52) to load and moment (Eq. 53). The
+        report leaves them out (end of section V); they are reported either way.
+
+    Returns
+    -------
+    Solution
+    """
+    if pressure_Pa is None:
+        pressure_Pa = tire.inflation_pressure_Pa
+    omega_in, H_in, p_in = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (omega_rad_s, deflection_m, pressure_Pa)))
+    shape = omega_in.shape
+    flags = np.zeros(shape, dtype=np.int64)
+
+    with np.errstate(invalid='ignore'):
+        theta0_in = np.arccos(np.clip(1.0 - H_in / tire.outer_radius_m, -1.0, 1.0))
+        invalid = (~np.isfinite(omega_in) | ~np.isfinite(H_in) | ~np.isfinite(p_in)
+                   | (H_in < 0.0) | (p_in < 0.0) | ~(theta0_in <= MAX_THETA0))
+    flags |= np.where(invalid, int(Flag.INPUT_INVALID), 0)
+    flags |= np.where(~invalid & (omega_in < 0.0), int(Flag.REVERSED_ROTATION), 0)
+    # Solve the invalid points at a harmless stand-in and blank them at the end.
+    omega = np.where(invalid, 0.0, np.abs(omega_in))
+    H = np.where(invalid, 0.0, H_in)
+    p0 = np.where(invalid, 0.0, p_in)
+    theta0 = np.where(invalid, 0.0, theta0_in)
+    cos0 = np.cos(theta0)
+
+    groups = dimensionless_groups(tire, omega, p0)
+    WA, PA = groups['WA'], groups['PA']
+    KA = np.full(shape, float(tire.KA))
+    offset = contact_patch.static_offset(WA, KA, PA)
+    coeff = loss_coefficient(tire, loss, omega, groups['CWA'])
+
+    # Patch edges: first zeros of Pθ on each side (section IV).
+    fwd, found_f = contact_patch.find_edges(cos0, WA, KA, offset, coeff, loss, +1.0)
+    aft, found_a = contact_patch.find_edges(cos0, WA, KA, offset, coeff, loss, -1.0)
+    flags |= np.where(~(found_f & found_a), int(Flag.EDGE_NOT_FOUND), 0)
+    no_contact = (fwd == 0.0) & (aft == 0.0)
+    flags |= np.where(no_contact, int(Flag.NO_CONTACT), 0)
+
+    # Contact pressure p = p0 + Pθ·E·h·α²/a (DESIGN.md); none on the ground without contact.
+    scale = tire.shell_pressure_scale_Pa
+    peak_f = contact_patch.max_side_pressure(fwd, +1.0, cos0, WA, KA, offset, coeff, loss)
+    peak_a = contact_patch.max_side_pressure(aft, -1.0, cos0, WA, KA, offset, coeff, loss)
+    max_pressure = np.where(no_contact, 0.0, p0 + scale * np.maximum(peak_f, peak_a))
+
+    # Free region (section V). The structural law's equivalent CWA differs fore and aft.
+    if loss == contact_patch.VISCOUS:
+        cwa_f = cwa_a = groups['CWA']
+        d_f, b_f, b_a = free_wave.wave_numbers(WA, KA, cwa_f)
+        d_a = d_f
+    else:
+        cwa_f = free_wave.structural_equivalent_CWA(WA, KA, coeff, +1)
+        cwa_a = free_wave.structural_equivalent_CWA(WA, KA, coeff, -1)
+        d_f, b_f, _ = free_wave.wave_numbers(WA, KA, cwa_f)
+        d_a, _, b_a = free_wave.wave_numbers(WA, KA, cwa_a)
+
+    wa_crit = free_wave.critical_WA(KA)
+    critical_speed = omega_from_WA(tire, wa_crit) * tire.outer_radius_m
+    speed = omega * tire.outer_radius_m
+    past = WA > wa_crit
+    near = ~past & (speed >= tire.near_critical_fraction * critical_speed)
+    flags |= np.where(past, int(Flag.PAST_CRITICAL_SPEED), 0)
+    flags |= np.where(near, int(Flag.NEAR_CRITICAL_SPEED), 0)
+    with np.errstate(invalid='ignore'):
+        weak = ~(np.exp(-np.pi * np.minimum(d_f, d_a)) <= tire.weak_decay_threshold)
+    flags |= np.where(weak, int(Flag.WEAK_WAVE_DECAY), 0)
+    flags |= np.where(1.0 + KA - WA <= 0.0, int(Flag.SHELL_UNSTABLE), 0)
+
+    # Shear mismatch at the edges, Eqs. 46, 49-52.
+    z_p = free_wave.particular_solution(WA, KA, PA)
+    shear_f = _edge_shear(tire, fwd, cos0, d_f, b_f, z_p)
+    shear_a = _edge_shear(tire, aft, cos0, d_a, b_a, z_p)
+    shear_f = np.where(no_contact, 0.0, shear_f)
+    shear_a = np.where(no_contact, 0.0, shear_a)
+
+    # Load and moment about the axle, Eq. 53; drag = moment / axle height.
+    a, bw = tire.structural_radius_m, tire.width_m
+    load = p0 * a * bw * (fwd + aft)
+    moment = 0.5 * p0 * a * a * bw * (fwd**2 - aft**2)
+    if include_shear:
+        load = load + shear_f + shear_a
+        moment = moment + a * (shear_f * fwd - shear_a * aft)
+    axle_height = tire.outer_radius_m * cos0
+    drag = moment / axle_height
+    x_fwd = axle_height * np.tan(fwd)
+    x_aft = -axle_height * np.tan(aft)
+
+    def blank(values):
+        return np.where(invalid, np.nan, values)
+
+    full = np.broadcast_to
+    return Solution(
+        omega_rad_s=np.where(invalid, omega_in, omega),
+        speed_mps=blank(speed),
+        deflection_m=H_in.copy(),
+        pressure_Pa=p_in.copy(),
+        theta0=blank(theta0),
+        theta_fwd=blank(fwd), theta_aft=blank(aft),
+        x_fwd_m=blank(x_fwd), x_aft_m=blank(x_aft),
+        load_N=blank(load), drag_N=blank(drag), moment_Nm=blank(moment),
+        max_pressure_Pa=blank(max_pressure),
+        shear_fwd_N=blank(shear_f), shear_aft_N=blank(shear_a),
+        decay_d=blank(d_f), decay_d_aft=blank(d_a),
+        wavenumber_fwd=blank(b_f), wavenumber_aft=blank(b_a),
+        critical_speed_mps=full(critical_speed, shape).copy(),
+        Omega=blank(groups['Omega']), WA=blank(WA), CWA=blank(cwa_f),
+        KA=KA, PA=blank(PA),
+        alpha2=np.full(shape, tire.alpha2), c_bar=np.full(shape, tire.viscous_c_bar),
+        flags=flags,
+    )
+
+
+def _edge_shear(tire, edge, cos0, d, b, z_p):
+    """Shear mismatch Q at one edge [N] (Eq. 52): free z''' minus the patch's outward z̄'''."""
+    S, K = free_wave.edge_constants(edge, cos0, d, b, z_p)
+    free = free_wave.free_third_derivative_at_edge(d, b, S, K)
+    _, _, _, patch3, _, _ = contact_patch.plane_shape(edge, cos0)
+    return tire.shear_scale_N * (free - patch3)
