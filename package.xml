@@ -11,25 +11,29 @@
   <maintainer email="tire-shell-ros@example.com">tire_shell_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- python3-*-pip keys are pip-only packages; requirements.txt pins every version. -->
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <!-- pip-only: mcap, mcap-ros2-support, foxglove-sdk (see requirements.txt) -->
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
+  <test_depend>python3-colcon-common-extensions</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-psutil</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
   <test_depend>python3-websockets</test_depend>
 
   <export>
