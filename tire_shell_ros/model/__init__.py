@@ -10,3 +10,7 @@ __all__ = [
     'contact_onset_deflection', 'FIELD_UNITS', 'Flag', 'flag_names', 'LOSS_LAWS', 'Solution',
     'SOLUTION_FIELDS', 'solve', 'STRUCTURAL', 'Tire', 'VISCOUS',
 ]
+
+from tire_shell_ros.model.inverse import deflection_for_load  # noqa: E402
+
+__all__.append('deflection_for_load')
