@@ -34,7 +34,7 @@ setup(
     maintainer_email='tire-shell-ros@example.com',
     description='Rolling-tire state from the cylindrical shell analog, with MCAP bag tools.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'tire-shell = tire_shell_ros.cli.main:main',
