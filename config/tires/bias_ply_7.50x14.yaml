@@ -18,7 +18,7 @@ foundation:
   KA: 350.0                      # dimensionless foundation modulus k_bar / alpha^2 (Eq. 18)
 loss:
   viscous_c_bar: 0.13           # Eq. 55
-  structural_g: 0.47            # ours: structural drag = viscous drag, bias ply, 50 mph, 24 psi, theta0 0.375
+  structural_g: 0.20            # ours: structural drag = viscous drag at 20 mph (bias ply, 24 psi, theta0 0.375)
 inflation_pressure_Pa: 165474.18  # 24 psi
 validity:
   near_critical_fraction: 0.9   # flag near_critical_speed above 90 % of the critical speed
