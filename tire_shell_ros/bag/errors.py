@@ -1,0 +1,17 @@
+"""Exceptions of the bag layer: one base class the node and the CLI can catch."""
+
+
+class BagError(Exception):
+    """Any failure to read or write a bag; the message names the file."""
+
+
+class BagExistsError(BagError):
+    """The output bag folder exists and overwrite was not requested."""
+
+
+class BagWriteError(BagError):
+    """Writing failed (e.g. disk full); what was written before stays readable."""
+
+
+class BagFormatError(BagError):
+    """A file is not a readable MCAP / rosbag2 bag."""

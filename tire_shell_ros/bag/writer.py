@@ -1,0 +1,618 @@
+"""Write rosbag2-layout MCAP bags: a folder with ``metadata.yaml`` and ``<name>_<i>.mcap``.
+
+What rosbag2 (Jazzy) writes, we write: profile ``ros2``; one ``ros2msg`` schema per type with the
+full dependency text; one ``cdr`` channel per topic with ``offered_qos_profiles`` and
+``topic_type_hash`` metadata; chunked, optionally zstd/lz4 compressed; a ``rosbag2`` metadata
+record holding the serialized bag metadata; the summary section (schemas, channels, statistics,
+chunk and metadata indexes, summary offsets); ``metadata.yaml`` (version 9) at close.
+
+Durability: a chunk is closed, compressed and handed to the operating system (one ``write``
+call on an unbuffered file) when it reaches ``chunk_size`` bytes or when it has been open
+``max_chunk_duration_ns`` (in log time, or in wall time via :meth:`BagWriter.flush_if_due`).
+A process killed with SIGKILL therefore loses at most the open chunk; everything before it is
+complete records that :class:`~tire_shell_ros.bag.reader.BagReader` reads and
+``tire-shell bag repair`` finishes.
+"""
+
+from array import array
+import os
+import pathlib
+import threading
+import time
+import zlib
+
+import numpy as np
+
+from tire_shell_ros.bag import metadata as md
+from tire_shell_ros.bag import records as rec
+from tire_shell_ros.bag.errors import BagError, BagExistsError, BagWriteError
+from tire_shell_ros.bag.schemas import normalize_type_name, ros_schema_text, SCHEMA_ENCODING
+from tire_shell_ros.bag.schemas import SchemaNotFoundError, type_hash
+
+try:
+    from importlib.metadata import version as _dist_version
+    LIBRARY = f'tire_shell_ros {_dist_version("tire_shell_ros")}'
+except Exception:  # noqa: BLE001 - not installed as a distribution (source tree)
+    LIBRARY = 'tire_shell_ros'
+
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+DEFAULT_CHUNK_SIZE = 1024 * 1024
+DEFAULT_MAX_CHUNK_DURATION_NS = 1_000_000_000
+_MESSAGE_DTYPE_HEAD = [('op', 'u1'), ('length', '<u8'), ('channel', '<u2'), ('sequence', '<u4'),
+                       ('log', '<u8'), ('pub', '<u8')]
+_HEAD_DTYPE = np.dtype(_MESSAGE_DTYPE_HEAD)
+
+
+def _compressor(compression, level):
+    if compression == 'zstd':
+        import zstandard
+        ctx = zstandard.ZstdCompressor(level=3 if level is None else level)
+        return 'zstd', ctx.compress
+    if compression == 'lz4':
+        import lz4.frame
+
+        def compress(data):
+            return lz4.frame.compress(data, compression_level=0 if level is None else level)
+        return 'lz4', compress
+    if compression in ('none', '', None):
+        return '', None
+    raise BagError(f'unknown compression {compression!r}; choose one of {", ".join(COMPRESSIONS)}')
+
+
+class _Channel:
+    __slots__ = ('id', 'topic', 'msg_type', 'schema_id', 'qos', 'type_hash', 'serialization',
+                 'count', 'file_count', 'sequence', 'times', 'offsets', 'batch_index')
+
+    def __init__(self, channel_id, topic, msg_type, schema_id, qos, hash_string, serialization):
+        self.id = channel_id
+        self.topic = topic
+        self.msg_type = msg_type
+        self.schema_id = schema_id
+        self.qos = qos
+        self.type_hash = hash_string
+        self.serialization = serialization
+        self.count = 0  # committed to disk, whole bag
+        self.file_count = 0  # committed to disk, current file
+        self.sequence = 0
+        self.times = array('Q')  # open chunk's message index
+        self.offsets = array('Q')
+        self.batch_index = []  # open chunk's index pieces from write_batch: (times, offsets)
+
+    def metadata(self):
+        return {'offered_qos_profiles': md.dump_qos_profiles(self.qos),
+                'topic_type_hash': self.type_hash}
+
+
+class BagWriter:
+    """Write a rosbag2-layout MCAP bag.
+
+    Parameters
+    ----------
+    bag_dir : str or path-like
+        Output folder; refused if it exists, unless ``overwrite`` (then its ``*.mcap`` and
+        ``metadata.yaml`` are removed, other files kept).
+    compression : {'zstd', 'lz4', 'none'}
+        Chunk compression.
+    chunk_size : int
+        Close a chunk when its uncompressed records reach this many bytes.
+    max_chunk_duration_ns : int
+        Close a chunk when it holds messages spanning this long (log time), or has been open
+        this long (wall time, checked by :meth:`flush_if_due` and on every write). The most a
+        SIGKILL loses. 0 disables the time limit.
+    max_bagfile_size : int
+        Start a new ``_<i>.mcap`` file once the current one reaches this many bytes (0: never).
+    max_bagfile_duration_ns : int
+        Start a new file once the current one spans this long in log time (0: never).
+    overwrite : bool
+        Replace an existing bag in ``bag_dir``.
+    compression_level : int or None
+        zstd (default 3) or lz4 level.
+    custom_data : dict or None
+        Strings stored in ``metadata.yaml``'s ``custom_data``.
+    fsync : bool
+        Also ``fsync`` after every chunk (survives power loss, not only a killed process).
+
+    """
+
+    def __init__(self, bag_dir, *, compression='zstd', chunk_size=DEFAULT_CHUNK_SIZE,
+                 max_chunk_duration_ns=DEFAULT_MAX_CHUNK_DURATION_NS, max_bagfile_size=0,
+                 max_bagfile_duration_ns=0, overwrite=False, compression_level=None,
+                 custom_data=None, fsync=False):
+        self.path = pathlib.Path(bag_dir)
+        self.compression, self._compress = _compressor(compression, compression_level)
+        self.chunk_size = int(chunk_size)
+        self.max_chunk_duration_ns = int(max_chunk_duration_ns or 0)
+        self.max_bagfile_size = int(max_bagfile_size or 0)
+        self.max_bagfile_duration_ns = int(max_bagfile_duration_ns or 0)
+        self.custom_data = dict(custom_data or {})
+        self.fsync = bool(fsync)
+        self._lock = threading.RLock()
+        self._channels = {}  # topic -> _Channel
+        self._schemas = {}  # type -> (schema id, text bytes)
+        self._files = []  # finished and current: dicts path/start_ns/end_ns/message_count
+        self._fd = None
+        self._finished = False
+        self._error = None
+        self._prepare_folder(overwrite)
+        self._open_file()
+
+    # -- folder and file life cycle ---------------------------------------------------------
+
+    def _prepare_folder(self, overwrite):
+        if self.path.exists():
+            if not overwrite:
+                raise BagExistsError(
+                    f'{self.path}: output bag exists; choose another name or allow overwrite')
+            if not self.path.is_dir():
+                raise BagExistsError(f'{self.path}: exists and is not a folder')
+            for old in list(self.path.glob('*.mcap')) + [self.path / md.METADATA_FILE]:
+                if old.exists():
+                    old.unlink()
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BagWriteError(f'{self.path}: cannot create bag folder: {exc.strerror}') from None
+
+    @property
+    def file_path(self):
+        """Path of the ``.mcap`` file being written."""
+        return self.path / self._files[-1]['path']
+
+    def _open_file(self):
+        name = f'{self.path.name}_{len(self._files)}.mcap'
+        self._files.append({'path': name, 'start_ns': 0, 'end_ns': 0, 'message_count': 0})
+        try:
+            self._fd = open(self.path / name, 'xb', buffering=0)
+        except OSError as exc:
+            raise BagWriteError(f'{self.path / name}: cannot create: {exc.strerror}') from None
+        self._offset = 0
+        self._data_crc = 0
+        self._chunk_indexes = []
+        self._metadata_indexes = []
+        self._file_schemas = {}  # schema id -> record bytes, in order
+        self._file_channels = {}  # channel id -> record bytes
+        self._chunk_count = 0
+        self._file_start_ns = None
+        self._file_end_ns = 0
+        self._reset_chunk()
+        self._emit(rec.MAGIC + rec.header('ros2', LIBRARY))
+        for channel in self._channels.values():
+            self._write_channel_definition(channel)
+
+    def _reset_chunk(self):
+        self._chunk = bytearray()
+        self._chunk_start_ns = None
+        self._chunk_end_ns = 0
+        self._chunk_count_msgs = 0
+        self._chunk_opened_wall = 0.0
+        for channel in self._channels.values():
+            channel.times = array('Q')
+            channel.offsets = array('Q')
+            channel.batch_index = []
+
+    def _emit(self, data):
+        """Hand bytes of the data section to the OS; a failure poisons the writer."""
+        if self._error is not None:
+            raise BagWriteError(self._error)
+        view = memoryview(data)
+        try:
+            while view:
+                written = self._fd.write(view)
+                if written is None:
+                    written = 0
+                self._offset += written
+                self._data_crc = zlib.crc32(view[:written], self._data_crc)
+                view = view[written:]
+        except OSError as exc:
+            self._error = (f'{self.file_path}: write failed ({exc.strerror or exc}); the file is '
+                           'readable up to the last complete chunk; finish it with '
+                           f'`tire-shell bag repair {self.path}`')
+            raise BagWriteError(self._error) from None
+
+    # -- topics ---------------------------------------------------------------------------------
+
+    def add_topic(self, topic, msg_type, *, qos=None, schema_text=None, serialization_format='cdr'):
+        """Register a topic (once; a second call with the same type is a no-op).
+
+        Parameters
+        ----------
+        topic : str
+            Topic name, e.g. ``/fl/tire_wrench``.
+        msg_type : str
+            ``pkg/msg/Type``.
+        qos : list of dict or dict or None
+            Offered QoS profiles (see :func:`~tire_shell_ros.bag.metadata.qos_profile`);
+            default: one default rclpy publisher profile (reliable, volatile, depth 10).
+        schema_text : str or None
+            ``ros2msg`` schema; default: assembled from the installed ``.msg`` files.
+
+        """
+        with self._lock:
+            msg_type = normalize_type_name(msg_type)
+            existing = self._channels.get(topic)
+            if existing is not None:
+                if existing.msg_type != msg_type:
+                    raise BagError(f'{self.path}: topic {topic} already has type '
+                                   f'{existing.msg_type}, not {msg_type}')
+                return existing.id
+            if msg_type not in self._schemas:
+                if schema_text is None:
+                    try:
+                        schema_text = ros_schema_text(msg_type)
+                    except SchemaNotFoundError as exc:
+                        raise BagError(f'{self.path}: topic {topic}: {exc}') from None
+                self._schemas[msg_type] = (len(self._schemas) + 1, schema_text.encode('utf-8'))
+            if qos is None:
+                qos = [md.qos_profile()]
+            elif isinstance(qos, dict):
+                qos = [qos]
+            channel = _Channel(len(self._channels) + 1, topic, msg_type,
+                               self._schemas[msg_type][0], md.parse_qos_profiles(list(qos)),
+                               type_hash(msg_type), serialization_format)
+            self._channels[topic] = channel
+            self._write_channel_definition(channel)
+            return channel.id
+
+    def _write_channel_definition(self, channel):
+        # Schema and Channel go straight to the data section (outside chunks), ahead of any
+        # chunk holding their messages, so a truncated file still describes every message.
+        schema_id, text = self._schemas[channel.msg_type]
+        out = b''
+        if schema_id not in self._file_schemas:
+            schema_record = rec.schema(schema_id, channel.msg_type, SCHEMA_ENCODING, text)
+            self._file_schemas[schema_id] = schema_record
+            out += schema_record
+        channel_record = rec.channel(channel.id, schema_id, channel.topic, channel.serialization,
+                                     channel.metadata())
+        self._file_channels[channel.id] = channel_record
+        self._emit(out + channel_record)
+
+    @property
+    def topics(self):
+        """Registered topics: name -> type."""
+        return {t: c.msg_type for t, c in self._channels.items()}
+
+    # -- messages -------------------------------------------------------------------------------
+
+    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+        """Append one serialized (CDR) message.
+
+        Parameters
+        ----------
+        topic : str
+            A topic registered with :meth:`add_topic`.
+        data : bytes-like
+            The serialized message.
+        log_time_ns : int
+            Receive/log time [ns since the epoch].
+        publish_time_ns : int or None
+            Publish time [ns]; default ``log_time_ns``.
+
+        Raises
+        ------
+        BagWriteError
+            If the disk refused the data (the bag stays readable up to the last chunk).
+
+        """
+        with self._lock:
+            channel = self._channels.get(topic)
+            if channel is None:
+                self._unknown_topic(topic)
+            if self._error is not None:
+                raise BagWriteError(self._error)
+            log_time_ns = int(log_time_ns)
+            if self._chunk_start_ns is None:
+                self._chunk_start_ns = log_time_ns
+                self._chunk_opened_wall = time.monotonic()
+            elif log_time_ns < self._chunk_start_ns:
+                self._chunk_start_ns = log_time_ns
+            if log_time_ns > self._chunk_end_ns:
+                self._chunk_end_ns = log_time_ns
+            chunk = self._chunk
+            channel.times.append(log_time_ns)
+            channel.offsets.append(len(chunk))
+            chunk += rec.MESSAGE_HEAD.pack(
+                rec.OP_MESSAGE, rec.MESSAGE_FIXED_BODY + len(data), channel.id,
+                channel.sequence & 0xFFFFFFFF, log_time_ns,
+                log_time_ns if publish_time_ns is None else int(publish_time_ns))
+            chunk += data
+            channel.sequence += 1
+            self._chunk_count_msgs += 1
+            if len(chunk) >= self.chunk_size or self._chunk_due(time.monotonic()):
+                self._close_chunk()
+
+    def _unknown_topic(self, topic):
+        raise BagError(f'{self.path}: topic {topic} was not added (call add_topic first)')
+
+    def _chunk_due(self, now):
+        limit = self.max_chunk_duration_ns
+        if not limit or not self._chunk_count_msgs:
+            return False
+        return (self._chunk_end_ns - self._chunk_start_ns >= limit
+                or (now - self._chunk_opened_wall) * 1e9 >= limit)
+
+    def write_batch(self, topic, log_times_ns, datas, publish_times_ns=None):
+        """Append many messages of one topic, vectorized (for offline processing).
+
+        Parameters
+        ----------
+        topic : str
+            A registered topic.
+        log_times_ns : array_like of int
+            Log times [ns], one per message; chunks are cut by size and, when the times are
+            sorted, by ``max_chunk_duration_ns``.
+        datas : sequence of bytes
+            Serialized messages.
+        publish_times_ns : array_like of int or None
+            Publish times [ns]; default the log times.
+
+        """
+        with self._lock:
+            channel = self._channels.get(topic)
+            if channel is None:
+                self._unknown_topic(topic)
+            log = np.asarray(log_times_ns, dtype=np.int64).astype(np.uint64)
+            count = len(datas)
+            if log.shape != (count,):
+                raise BagError(f'{self.path}: {topic}: {log.shape} log times for {count} messages')
+            if count == 0:
+                return
+            pub = log if publish_times_ns is None else np.asarray(
+                publish_times_ns, dtype=np.int64).astype(np.uint64)
+            lengths = np.fromiter((len(d) for d in datas), dtype=np.uint64, count=count)
+            head = np.empty(count, dtype=_HEAD_DTYPE)
+            head['op'] = rec.OP_MESSAGE
+            head['length'] = lengths + rec.MESSAGE_FIXED_BODY
+            head['channel'] = channel.id
+            head['sequence'] = (np.arange(count, dtype=np.uint64) + channel.sequence) & 0xFFFFFFFF
+            head['log'] = log
+            head['pub'] = pub
+            channel.sequence += count
+            sizes = lengths + rec.MESSAGE_HEAD_SIZE
+            sorted_times = bool(np.all(log[1:] >= log[:-1]))
+            start = 0
+            while start < count:
+                room = max(self.chunk_size - len(self._chunk), 1)
+                ends = np.cumsum(sizes[start:])
+                stop = start + max(1, int(np.searchsorted(ends, room, side='left')) + 1)
+                stop = min(stop, count)
+                if sorted_times and self.max_chunk_duration_ns:
+                    first = int(log[start]) if self._chunk_start_ns is None else min(
+                        self._chunk_start_ns, int(log[start]))
+                    limit = first + self.max_chunk_duration_ns
+                    stop = min(stop, max(start + 1, int(np.searchsorted(
+                        log[start:stop], limit, side='left')) + start))
+                self._append_piece(channel, head[start:stop], datas[start:stop],
+                                   log[start:stop], sizes[start:stop])
+                full = len(self._chunk) >= self.chunk_size
+                if full or (sorted_times and self._chunk_due(time.monotonic())):
+                    self._close_chunk()
+                start = stop
+
+    def _append_piece(self, channel, head, datas, log, sizes):
+        base = len(self._chunk)
+        offsets = base + np.concatenate(([0], np.cumsum(sizes[:-1]))).astype(np.uint64)
+        head_bytes = head.tobytes()
+        size = rec.MESSAGE_HEAD_SIZE
+        parts = []
+        for i, data in enumerate(datas):
+            parts.append(head_bytes[i * size:(i + 1) * size])
+            parts.append(data)
+        self._chunk += b''.join(parts)
+        channel.batch_index.append((log.copy(), offsets))
+        lo, hi = int(log.min()), int(log.max())
+        if self._chunk_start_ns is None:
+            self._chunk_start_ns = lo
+            self._chunk_opened_wall = time.monotonic()
+        else:
+            self._chunk_start_ns = min(self._chunk_start_ns, lo)
+        self._chunk_end_ns = max(self._chunk_end_ns, hi)
+        self._chunk_count_msgs += len(datas)
+
+    def flush_if_due(self):
+        """Close the open chunk if it has been open ``max_chunk_duration_ns`` (call on a timer)."""
+        with self._lock:
+            if self._error is None and not self._finished and self._chunk_due(time.monotonic()):
+                self._close_chunk()
+
+    def flush(self):
+        """Close the open chunk now, so everything written so far is on disk."""
+        with self._lock:
+            if self._error is None and not self._finished and self._chunk_count_msgs:
+                self._close_chunk()
+
+    def _close_chunk(self, split=True):
+        records = bytes(self._chunk)
+        if self._compress is not None:
+            compressed = self._compress(records)
+        else:
+            compressed = records
+        chunk_record = rec.chunk(self._chunk_start_ns, self._chunk_end_ns, records,
+                                 self.compression, compressed)
+        chunk_offset = self._offset
+        index_offsets = {}
+        index_records = []
+        position = chunk_offset + len(chunk_record)
+        per_channel = {}
+        for channel in self._channels.values():
+            if not channel.times and not channel.batch_index:
+                continue
+            times = [np.frombuffer(channel.times, dtype=np.uint64)]
+            offsets = [np.frombuffer(channel.offsets, dtype=np.uint64)]
+            for piece_times, piece_offsets in channel.batch_index:
+                times.append(piece_times)
+                offsets.append(piece_offsets)
+            times = np.concatenate(times)
+            offsets = np.concatenate(offsets)
+            order = np.argsort(times, kind='stable')
+            pairs = np.empty((len(times), 2), dtype='<u8')
+            pairs[:, 0] = times[order]
+            pairs[:, 1] = offsets[order]
+            record = rec.message_index(channel.id, pairs.tobytes())
+            index_offsets[channel.id] = position
+            position += len(record)
+            index_records.append(record)
+            per_channel[channel] = len(times)
+        index_bytes = b''.join(index_records)
+        self._emit(chunk_record + index_bytes)
+        if self.fsync:
+            try:
+                os.fsync(self._fd.fileno())
+            except OSError as exc:
+                self._error = f'{self.file_path}: fsync failed ({exc.strerror})'
+                raise BagWriteError(self._error) from None
+        self._chunk_indexes.append(rec.chunk_index(
+            self._chunk_start_ns, self._chunk_end_ns, chunk_offset, len(chunk_record),
+            index_offsets, len(index_bytes), self.compression, len(compressed), len(records)))
+        self._chunk_count += 1
+        # Only now do the messages count: they are in the file.
+        for channel, count in per_channel.items():
+            channel.count += count
+            channel.file_count += count
+        info = self._files[-1]
+        if self._file_start_ns is None or self._chunk_start_ns < self._file_start_ns:
+            self._file_start_ns = self._chunk_start_ns
+        self._file_end_ns = max(self._file_end_ns, self._chunk_end_ns)
+        info['start_ns'] = self._file_start_ns
+        info['end_ns'] = self._file_end_ns
+        info['message_count'] += self._chunk_count_msgs
+        self._reset_chunk()
+        if split:
+            self._maybe_split()
+
+    def _maybe_split(self):
+        too_big = self.max_bagfile_size and self._offset >= self.max_bagfile_size
+        too_long = (self.max_bagfile_duration_ns and self._file_start_ns is not None
+                    and self._file_end_ns - self._file_start_ns >= self.max_bagfile_duration_ns)
+        if too_big or too_long:
+            self._finish_file()
+            for channel in self._channels.values():
+                channel.file_count = 0
+            self._open_file()
+
+    # -- closing --------------------------------------------------------------------------------
+
+    def _bag_info(self):
+        topics = [{'name': c.topic, 'type': c.msg_type, 'serialization_format': c.serialization,
+                   'offered_qos_profiles': c.qos, 'type_description_hash': c.type_hash,
+                   'message_count': c.count} for c in self._channels.values()]
+        return md.bag_metadata(files=self._files, topics=topics, custom_data=self.custom_data)
+
+    def _finish_file(self):
+        """Write the open chunk, the rosbag2 metadata record, DataEnd, summary and footer."""
+        if self._chunk_count_msgs:
+            self._close_chunk(split=False)
+        meta_offset = self._offset
+        meta_record = rec.metadata('rosbag2', {
+            'serialized_metadata': md.serialize_metadata(self._bag_info())})
+        self._emit(meta_record)
+        self._metadata_indexes.append(rec.metadata_index(meta_offset, len(meta_record), 'rosbag2'))
+        self._emit(rec.data_end(self._data_crc))
+        summary_start = self._offset
+        groups = []
+        parts = []
+        position = summary_start
+
+        def group(opcode, items):
+            nonlocal position
+            if not items:
+                return
+            blob = b''.join(items)
+            groups.append(rec.summary_offset(opcode, position, len(blob)))
+            parts.append(blob)
+            position += len(blob)
+
+        channel_counts = {c.id: c.file_count for c in self._channels.values()}
+        info = self._files[-1]
+        group(rec.OP_SCHEMA, list(self._file_schemas.values()))
+        group(rec.OP_CHANNEL, list(self._file_channels.values()))
+        group(rec.OP_STATISTICS, [rec.statistics(
+            info['message_count'], len(self._file_schemas), len(self._file_channels),
+            self._chunk_count, len(self._metadata_indexes),
+            info['start_ns'] if info['message_count'] else 0,
+            info['end_ns'] if info['message_count'] else 0, channel_counts)])
+        group(rec.OP_CHUNK_INDEX, self._chunk_indexes)
+        group(rec.OP_METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = position
+        summary = b''.join(parts) + b''.join(groups)
+        footer = rec.footer_head(summary_start, summary_offset_start)
+        crc = zlib.crc32(footer, zlib.crc32(summary))
+        self._emit(summary + footer + rec.U32.pack(crc) + rec.MAGIC)
+        if self.fsync:
+            os.fsync(self._fd.fileno())
+        self._fd.close()
+        self._fd = None
+
+    def finish(self):
+        """Finish the bag: last chunk, summary, footer, ``metadata.yaml``. Idempotent.
+
+        After a write error the ``.mcap`` file is left as it is (readable up to the last
+        complete chunk) and ``metadata.yaml`` still describes what reached the disk.
+
+        Raises
+        ------
+        BagWriteError
+            If the disk refused the final records (first call only).
+
+        """
+        with self._lock:
+            if self._finished:
+                return
+            self._finished = True
+            failure = None
+            if self._error is None:
+                try:
+                    self._finish_file()
+                except BagWriteError as exc:
+                    failure = exc
+            if self._fd is not None:
+                try:
+                    self._fd.close()
+                except OSError:
+                    pass
+                self._fd = None
+            try:
+                md.write_metadata_yaml(self.path, self._bag_info())
+            except OSError as exc:
+                if failure is None:
+                    failure = BagWriteError(
+                        f'{self.path / md.METADATA_FILE}: cannot write: {exc.strerror}')
+            if failure is not None:
+                raise failure
+
+    close = finish
+
+    @property
+    def error(self):
+        """The write error that stopped this writer, or None."""
+        return self._error
+
+    @property
+    def message_count(self):
+        """Messages written so far (including the open chunk)."""
+        return sum(c.count for c in self._channels.values()) + self._chunk_count_msgs
+
+    def counts(self):
+        """Messages on disk per topic (the open chunk not included)."""
+        return {t: c.count for t, c in self._channels.items()}
+
+    def __enter__(self):
+        """Return the writer; :meth:`finish` runs on exit."""
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        """Finish the bag, even when the block raised."""
+        try:
+            self.finish()
+        except BagError:
+            if exc_type is None:
+                raise
+
+    def __del__(self):
+        """Close the file descriptor of a writer that was never finished."""
+        fd = getattr(self, '_fd', None)
+        if fd is not None:
+            try:
+                fd.close()
+            except OSError:
+                pass
