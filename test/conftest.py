@@ -4,8 +4,9 @@ Shared set-up for every test: DDS on this machine, and the package imported as i
 Tests run against the installed package (``scripts/test.sh`` runs the venv's pytest with
 ``--import-mode=importlib``; ``colcon test`` runs ``python -m pytest`` from the source folder).
 Either way the source tree must not shadow the installed copy, so it is taken off ``sys.path``
-here, before any test module imports ``tire_shell_ros``. Because of the importlib import mode,
-test modules cannot import each other: shared helpers belong in this file, as fixtures.
+here, before any test module imports ``tire_shell_ros``. The test folder itself is put on
+``sys.path`` instead, so plain helper modules in it (``from scalar_reference import ...``)
+import under the importlib mode too; it holds no package that could shadow the installed one.
 """
 
 import os
@@ -14,7 +15,8 @@ import sys
 
 import pytest
 
-SOURCE_ROOT = pathlib.Path(__file__).resolve().parent.parent
+TEST_DIR = pathlib.Path(__file__).resolve().parent
+SOURCE_ROOT = TEST_DIR.parent
 
 
 def _is_source_root(entry):
@@ -29,6 +31,8 @@ def _is_source_root(entry):
 # puts that folder first on sys.path. Drop it so `import tire_shell_ros` finds the installed
 # package (an editable install keeps working: its finder is on sys.meta_path, not sys.path).
 sys.path[:] = [entry for entry in sys.path if not _is_source_root(entry)]
+if str(TEST_DIR) not in sys.path:
+    sys.path.insert(0, str(TEST_DIR))
 
 # DDS stays on this machine for this process and every child it starts: loopback discovery
 # only, and the inherited domain (scripts/test.sh and CI set one; 42 otherwise).

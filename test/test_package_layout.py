@@ -59,7 +59,8 @@ def _tags(root, tag):
 
 
 def _imported_top_level_modules(folder):
-    """Map each absolute top-level import under ``folder`` to the files that import it."""
+    """Map each third-party top-level import under ``folder`` to the files that import it."""
+    local = {p.stem for p in folder.glob('*.py')} | {p.parent.name for p in folder.glob('*/*.py')}
     found = {}
     for path in sorted(folder.rglob('*.py')):
         tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
@@ -72,7 +73,7 @@ def _imported_top_level_modules(folder):
                 continue
             for name in names:
                 top = name.split('.')[0]
-                if top not in sys.stdlib_module_names and top not in NOT_DEPENDENCIES:
+                if top not in sys.stdlib_module_names | NOT_DEPENDENCIES | local:
                     found.setdefault(top, set()).add(str(path.relative_to(folder.parent)))
     return found
 
