@@ -1,0 +1,151 @@
+"""Finish bags whose writer died (SIGKILL, power loss, disk full).
+
+Such a file has complete chunks followed by, at most, a torn record, and no summary; the bag
+folder has no ``metadata.yaml``. Repair reads each unfinished file as far as it goes, writes a
+complete MCAP next to it (same topics, QoS, schemas, compression), then swaps it in with an
+atomic rename, keeping the original as ``<file>.orig`` unless told not to, and finally writes
+``metadata.yaml`` for the folder.
+"""
+
+import os
+import pathlib
+import re
+import shutil
+
+from tire_shell_ros.bag import metadata as md
+from tire_shell_ros.bag.errors import BagError, BagFormatError
+from tire_shell_ros.bag.reader import _FileScan, resolve_bag_files
+from tire_shell_ros.bag.writer import BagWriter
+
+
+def _rewrite(scan, target, compression):
+    """Copy every readable message of an unfinished file into a new finished file."""
+    tmp_dir = target.with_name(f'.{target.stem}.repair')
+    if tmp_dir.exists():
+        shutil.rmtree(tmp_dir)
+    report = {'file': str(scan.path), 'problem': scan.problem, 'messages': 0,
+              'lost_chunks': 0, 'topics': {}}
+    writer = BagWriter(tmp_dir, compression=compression, max_chunk_duration_ns=0)
+    try:
+        channel_topic = {}
+        for channel_id, (topic, encoding, schema_id, mapping) in sorted(scan.channels.items()):
+            name, _schema_encoding, text = scan.schemas.get(schema_id, ('', '', ''))
+            if not name:
+                continue
+            writer.add_topic(topic, name, qos=md.parse_qos_profiles(
+                mapping.get('offered_qos_profiles', '')) or None, schema_text=text,
+                serialization_format=encoding or 'cdr')
+            channel_topic[channel_id] = topic
+        wanted = set(channel_topic)
+        for source in sorted(scan.sources, key=lambda s: s.start_ns):
+            try:
+                got = scan.extract(source, wanted)
+            except BagFormatError:
+                report['lost_chunks'] += 1
+                continue
+            if got is None:
+                continue
+            chans, times, pubs, datas = got
+            for cid, log_time, pub_time, data in zip(chans.tolist(), times.tolist(),
+                                                     pubs.tolist(), datas):
+                topic = channel_topic[cid]
+                writer.write(topic, data, log_time, pub_time)
+                report['topics'][topic] = report['topics'].get(topic, 0) + 1
+                report['messages'] += 1
+        writer.finish()
+    except BaseException:
+        writer.finish()
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+        raise
+    return tmp_dir / writer._files[0]['path'], tmp_dir, report
+
+
+def repair_bag(path, *, keep_original=True, compression='zstd'):
+    """Finish every unfinished ``.mcap`` of a bag and (re)write its ``metadata.yaml``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Bag folder or single ``.mcap`` file.
+    keep_original : bool
+        Keep each replaced file as ``<name>.mcap.orig`` (default). Refuses to run if such a
+        file already exists.
+    compression : {'zstd', 'lz4', 'none'}
+        Chunk compression of the rewritten files.
+
+    Returns
+    -------
+    dict
+        ``files`` (one report per rewritten file: problem, messages, topics, lost_chunks,
+        original kept as), ``untouched`` (already finished files), ``metadata`` (path of the
+        written ``metadata.yaml`` or None).
+
+    Raises
+    ------
+    BagError
+        If the path is not a bag, or a ``.orig`` would be overwritten.
+
+    """
+    path = pathlib.Path(path)
+    if path.is_dir() and not any(path.glob('*.mcap')):
+        raise BagFormatError(f'{path}: no .mcap files to repair')
+    if path.is_dir():
+        files = sorted(path.glob('*.mcap'), key=lambda p: [
+            int(t) if t.isdigit() else t for t in re.split(r'(\d+)', p.name)])
+        try:
+            listed, _info = resolve_bag_files(path)
+            if set(listed) >= set(files):
+                files = listed
+        except BagError:
+            pass
+    else:
+        files = [path]
+    result = {'files': [], 'untouched': [], 'metadata': None}
+    entries = []
+    topics = {}
+    for file_path in files:
+        scan = _FileScan(file_path, 0)
+        try:
+            finished = scan.finished
+            if not finished:
+                orig = file_path.with_name(file_path.name + '.orig')
+                if keep_original and orig.exists():
+                    raise BagError(f'{orig} exists: move it away before repairing {file_path} '
+                                   'again (it may be the only copy of the original data)')
+                new_file, tmp_dir, report = _rewrite(scan, file_path, compression)
+        finally:
+            scan.close()
+        if not finished:
+            try:
+                if keep_original:
+                    try:
+                        os.link(file_path, orig)  # the original inode lives on as .orig
+                    except OSError:
+                        shutil.copy2(file_path, orig)
+                    report['original'] = str(orig)
+                os.replace(new_file, file_path)  # atomic: the bag is whole at every instant
+            finally:
+                shutil.rmtree(tmp_dir, ignore_errors=True)
+            result['files'].append(report)
+        else:
+            result['untouched'].append(str(file_path))
+        scan = _FileScan(file_path, 0)
+        try:
+            counts, start, end, total = scan.statistics or ({}, 0, 0, 0)
+            entries.append({'path': file_path.name, 'start_ns': start, 'end_ns': end,
+                            'message_count': total})
+            for channel_id, (topic, encoding, schema_id, mapping) in scan.channels.items():
+                name = scan.schemas.get(schema_id, ('', '', ''))[0]
+                entry = topics.setdefault(topic, {
+                    'name': topic, 'type': name, 'serialization_format': encoding,
+                    'offered_qos_profiles': md.parse_qos_profiles(
+                        mapping.get('offered_qos_profiles', '')),
+                    'type_description_hash': mapping.get('topic_type_hash', ''),
+                    'message_count': 0})
+                entry['message_count'] += int(counts.get(channel_id, 0))
+        finally:
+            scan.close()
+    if path.is_dir():
+        info = md.bag_metadata(files=entries, topics=list(topics.values()))
+        result['metadata'] = str(md.write_metadata_yaml(path, info))
+    return result
