@@ -140,3 +140,13 @@ def test_negative_speed_solved_as_reverse_and_flagged():
     sol = solve(BIAS, [-50.0, 50.0], 0.02)
     assert sol.flags[0] & Flag.REVERSED_ROTATION and not sol.flags[1] & Flag.REVERSED_ROTATION
     assert sol.load_N[0] == sol.load_N[1]
+
+
+@pytest.mark.parametrize('side', [+1, -1])
+def test_structural_free_region_equivalent_damping_solves_eq64(side):
+    WA = np.linspace(0.0, 150.0, 16)
+    for KA, g in ((350.0, 0.2), (190.0, 0.5)):
+        cwa = free_wave.structural_equivalent_CWA(WA, KA, g * KA, side)
+        d, b_f, b_a = free_wave.wave_numbers(WA, KA, cwa)
+        b = b_f if side > 0 else b_a
+        np.testing.assert_allclose(cwa * np.sqrt(d * d + b * b), g * KA, rtol=1e-10)

@@ -73,19 +73,29 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
     ndarray or tuple of ndarray
         Pθ (dimensionless; times E·h·α²/a it is a pressure), and dPθ/du when asked.
     """
-    z0, z1, z2, z3, z4, z5 = plane_shape(u, cos_theta0)
-    # Eq. 22: Pθ = -[z'''' + (2+WA) z'' - CWA z' + (1+KA-WA) z - WA(1 + PA/(1+KA))].
-    even = -(z4 + (2.0 + WA) * z2 + (1.0 + KA - WA) * z0) + offset
+    if derivative:
+        z0, z1, z2, z3, z4, z5 = plane_shape(u, cos_theta0)
+    else:
+        # The hot path of every search: only the terms Pθ itself needs (Eqs. 24-27).
+        cos = np.cos(u)
+        sec2 = 1.0 / (cos * cos)
+        r = cos_theta0 / cos
+        z0 = r - 1.0
+        z2 = r * (2.0 * sec2 - 1.0)
+        z4 = r * ((24.0 * sec2 - 20.0) * sec2 + 1.0)
+    # Eq. 22 solved for Pθ, with CWA·z̄' replaced by the loss law's term.
+    even = offset - (z4 + (2.0 + WA) * z2 + (1.0 + KA - WA) * z0)
     if loss == VISCOUS:
+        if not derivative:
+            z1 = r * np.tan(u)
         odd = loss_coeff * z1                    # +CWA·z̄'(θ): z̄' is odd, so side·z̄'(u)
-        d_odd = loss_coeff * z2
     else:
         # Eq. 63-64: the loss pressure is g·KA·|z̄| against the motion; sign(z̄') = side.
         odd = loss_coeff * np.abs(z0)
-        d_odd = loss_coeff * np.sign(z0) * z1
     value = even + side * odd
     if not derivative:
         return value
+    d_odd = loss_coeff * z2 if loss == VISCOUS else loss_coeff * np.sign(z0) * z1
     d_even = -(z5 + (2.0 + WA) * z3 + (1.0 + KA - WA) * z1)
     return value, d_even + side * d_odd
 
@@ -160,30 +170,49 @@ def _newton_in_bracket(lo, hi, side, args, loss, tol=1e-13, max_iter=80):
     return u
 
 
-def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, iterations=48):
-    """Maximum of Pθ over 0 <= u <= edge on one side, by golden-section search.
+def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, iterations=40,
+                      tol=1e-11):
+    """Maximum of Pθ over 0 <= u <= edge on one side.
 
-    Pθ is unimodal on each side (the loss term is the only odd part); searching the sides apart
-    also handles the structural law, whose loss term jumps at θ = 0.
+    Pθ is unimodal on each side (the loss term is the only odd part), so the peak is where
+    dPθ/du changes sign from + to -; where dPθ/du(0+) <= 0 the peak is at u = 0. Searching the
+    sides apart also handles the structural law, whose loss term jumps at θ = 0. The sign
+    change is found by the Illinois method on the analytic derivative.
     """
-    inv_phi = (np.sqrt(5.0) - 1.0) / 2.0
-    a = np.zeros_like(edge)
-    b = np.where(np.isfinite(edge), edge, 0.0)
     args = (cos_theta0, WA, KA, offset, loss_coeff)
-    c = b - inv_phi * (b - a)
-    d = a + inv_phi * (b - a)
-    fc = side_pressure(c, side, *args[:4], args[4], loss)
-    fd = side_pressure(d, side, *args[:4], args[4], loss)
+    edge = np.where(np.isfinite(edge), edge, 0.0)
+    shape = np.broadcast(edge, *args).shape
+    flat = [np.broadcast_to(np.asarray(a, dtype=float), shape).ravel() for a in (edge,) + args]
+    edge, args = flat[0], flat[1:]
+    tiny = np.full(edge.size, 1e-9)
+    value0 = side_pressure(np.zeros(edge.size), side, *args[:4], args[4], loss)
+    _v, slope0 = side_pressure(tiny, side, *args[:4], args[4], loss, derivative=True)
+    _v, slope1 = side_pressure(edge, side, *args[:4], args[4], loss, derivative=True)
+    best_u = np.zeros(edge.size)
+    work = np.nonzero((slope0 > 0.0) & (slope1 < 0.0) & (edge > 1e-9))[0]
+    lo, hi = tiny[work], edge[work].copy()
+    f_lo, f_hi = slope0[work], slope1[work]
+    last = np.zeros(work.size)
+    u = 0.5 * (lo + hi)
     for _ in range(iterations):
-        left = fc > fd           # the maximum lies in [a, d]: drop (d, b]; else drop [a, c)
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        x_eval = np.where(left, b - inv_phi * (b - a), a + inv_phi * (b - a))
-        f_eval = side_pressure(x_eval, side, *args[:4], args[4], loss)
-        c, fc, d, fd = (np.where(left, x_eval, d), np.where(left, f_eval, fd),
-                        np.where(left, c, x_eval), np.where(left, fc, f_eval))
-    u_best = 0.5 * (a + b)
-    f_best = side_pressure(u_best, side, *args[:4], args[4], loss)
-    # The ends count too: at u = 0+ (structural jump) the maximum can sit on the boundary.
-    f_zero = side_pressure(np.zeros_like(u_best), side, *args[:4], args[4], loss)
-    return np.maximum(f_best, f_zero)
+        if work.size == 0:
+            break
+        a = [x[work] for x in args]
+        u = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        u = np.where(np.isfinite(u) & (u > lo) & (u < hi), u, 0.5 * (lo + hi))
+        _v, f_u = side_pressure(u, side, *a[:4], a[4], loss, derivative=True)
+        positive = f_u > 0.0
+        f_hi = np.where(positive & (last > 0), 0.5 * f_hi, f_hi)   # Illinois: stale end halved
+        f_lo = np.where(~positive & (last < 0), 0.5 * f_lo, f_lo)
+        lo, f_lo = np.where(positive, u, lo), np.where(positive, f_u, f_lo)
+        hi, f_hi = np.where(positive, hi, u), np.where(positive, f_hi, f_u)
+        last = np.where(positive, 1.0, -1.0)
+        done = (hi - lo < tol) | (f_u == 0.0)
+        best_u[work[done]] = u[done]
+        keep = ~done
+        best_u[work[keep]] = u[keep]
+        work, lo, hi, f_lo, f_hi, last = (
+            work[keep], lo[keep], hi[keep], f_lo[keep], f_hi[keep], last[keep])
+    peak = side_pressure(best_u, side, *args[:4], args[4], loss)
+    # u = 0+ counts too: the structural law's loss term jumps there.
+    return np.maximum(peak, value0).reshape(shape)

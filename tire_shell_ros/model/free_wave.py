@@ -71,13 +71,13 @@ def critical_WA(KA):
     return -4.0 + 2.0 * np.sqrt(4.0 + np.asarray(KA, dtype=float))
 
 
-def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60):
+def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
     """The viscous-equivalent CWA of the structural law in the free region (Eq. 64).
 
     Eq. 64 writes the structural loss as a viscous one with c = g·KA·|z̄/z̄'|. For a free wave
     z̄ ∝ exp(qθ) the ratio |z̄/z̄'| is 1/|q| with q = ∓d + i·b of that side, so CWA solves
-    CWA·|q(CWA)| = g·KA; q itself depends on CWA through Eqs. 38-39. Solved per side by
-    bisection on a bracket that is doubled until it holds the root.
+    CWA·|q(CWA)| = g·KA; q itself depends on CWA through Eqs. 38-39. Solved per side by the
+    Illinois method on a bracket [0, hi] that is doubled until it holds the root.
 
     Returns
     -------
@@ -85,25 +85,45 @@ def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60):
         CWA_eq (0 where g·KA is 0, i.e. at rest).
     """
     WA, KA, gKA = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (WA, KA, gKA)))
+    shape = WA.shape
+    WA, KA, gKA = WA.ravel(), KA.ravel(), gKA.ravel()
+    result = np.zeros(WA.size)
 
-    def mismatch(cwa):
-        d, b_fwd, b_aft = wave_numbers(WA, KA, cwa)
+    def mismatch(cwa, idx):
+        d, b_fwd, b_aft = wave_numbers(WA[idx], KA[idx], cwa)
         b = b_fwd if side > 0 else b_aft
-        return cwa * np.sqrt(d * d + b * b) - gKA
+        return cwa * np.sqrt(d * d + b * b) - gKA[idx]
 
-    lo = np.zeros_like(gKA)
-    hi = np.maximum(gKA, 1e-12)
-    for _ in range(40):
-        short = mismatch(hi) < 0.0
+    work = np.nonzero(gKA > 0.0)[0]
+    lo = np.zeros(work.size)
+    f_lo = -gKA[work]
+    hi = gKA[work].copy()
+    f_hi = mismatch(hi, work)
+    for _ in range(60):
+        short = f_hi < 0.0
         if not np.any(short):
             break
+        lo, f_lo = np.where(short, hi, lo), np.where(short, f_hi, f_lo)
         hi = np.where(short, 2.0 * hi, hi)
+        f_hi = np.where(short, mismatch(hi, work), f_hi)
+    last = np.zeros(work.size)
     for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        below = mismatch(mid) < 0.0
-        lo = np.where(below, mid, lo)
-        hi = np.where(below, hi, mid)
-    return np.where(gKA > 0.0, 0.5 * (lo + hi), 0.0)
+        if work.size == 0:
+            break
+        c = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        c = np.where(np.isfinite(c) & (c > lo) & (c < hi), c, 0.5 * (lo + hi))
+        f_c = mismatch(c, work)
+        below = f_c < 0.0
+        f_hi = np.where(below & (last < 0), 0.5 * f_hi, f_hi)   # Illinois: stale end halved
+        f_lo = np.where(~below & (last > 0), 0.5 * f_lo, f_lo)
+        lo, f_lo = np.where(below, c, lo), np.where(below, f_c, f_lo)
+        hi, f_hi = np.where(below, hi, c), np.where(below, f_hi, f_c)
+        last = np.where(below, -1.0, 1.0)
+        result[work] = c
+        keep = ~((hi - lo <= rtol * hi) | (f_c == 0.0))
+        work, lo, hi, f_lo, f_hi, last = (
+            work[keep], lo[keep], hi[keep], f_lo[keep], f_hi[keep], last[keep])
+    return result.reshape(shape)
 
 
 def particular_solution(WA, KA, PA):
