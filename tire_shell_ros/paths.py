@@ -1,0 +1,52 @@
+"""Where the package's installed files are: config, launch, sample bags, table cache.
+
+Works in a colcon install (ament index), a plain venv (``<prefix>/share``) and a source tree.
+"""
+
+import os
+import pathlib
+import sys
+
+PACKAGE = 'tire_shell_ros'
+
+
+def share_dir():
+    """Return the package's share directory (``.../share/tire_shell_ros``)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return pathlib.Path(get_package_share_directory(PACKAGE))
+    except Exception:  # noqa: BLE001 - ament index absent or package not registered
+        pass
+    candidate = pathlib.Path(sys.prefix) / 'share' / PACKAGE
+    if (candidate / 'config').is_dir():
+        return candidate
+    source_tree = pathlib.Path(__file__).resolve().parent.parent
+    if (source_tree / 'config').is_dir():
+        return source_tree
+    raise FileNotFoundError(
+        f'cannot find the {PACKAGE} share directory (config/, bags/); is the package installed?')
+
+
+def config_dir():
+    """Return the installed ``config/`` directory."""
+    return share_dir() / 'config'
+
+
+def tires_dir():
+    """Return the directory of the shipped tire YAML files."""
+    return config_dir() / 'tires'
+
+
+def cache_dir():
+    """Return the lookup-table cache directory, creating it.
+
+    ``$TIRE_SHELL_CACHE`` wins, then ``$XDG_CACHE_HOME/tire_shell_ros``, then
+    ``~/.cache/tire_shell_ros``.
+    """
+    root = os.environ.get('TIRE_SHELL_CACHE')
+    if not root:
+        xdg = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+        root = os.path.join(xdg, PACKAGE)
+    path = pathlib.Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
