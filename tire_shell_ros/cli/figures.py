@@ -1,0 +1,40 @@
+"""``tire-shell figures``: regenerate the report's Figures 5-15 (and Fig. 16) as images + CSV."""
+
+from tire_shell_ros.cli.errors import CliError
+from tire_shell_ros.figures import series
+from tire_shell_ros.tire_file import load_tire, TireFileError
+
+REPORT_TIRES = ('bias_ply_7.50x14', 'belted_7.50x14')
+
+
+def add_arguments(parser):
+    """Add the verb's options."""
+    parser.add_argument('-o', '--out-dir', default='figures', metavar='DIR',
+                        help='output folder for the images and series.csv (default ./figures)')
+    parser.add_argument('--format', choices=('png', 'svg', 'pdf'), default='png',
+                        help='image format (default png)')
+    parser.add_argument('--points', type=int, default=series.DEFAULT_POINTS, metavar='N',
+                        help='speed samples over 0-120 mph (default %(default)s, at least '
+                             f'{series.MIN_POINTS})')
+    parser.add_argument('--dpi', type=float, default=None,
+                        help='raster resolution (default 110)')
+
+
+def run(args):
+    """Compute, draw and write the figures, one progress line per file."""
+    from tire_shell_ros.figures import build
+
+    if args.points < series.MIN_POINTS:
+        raise CliError(f'--points must be at least {series.MIN_POINTS}, got {args.points}')
+    if args.dpi is not None and not 10.0 <= args.dpi <= 1200.0:
+        raise CliError(f'--dpi must be between 10 and 1200, got {args.dpi:g}')
+    try:
+        tires = [load_tire(name) for name in REPORT_TIRES]
+    except TireFileError as exc:
+        raise CliError(str(exc))
+    try:
+        build.write_figures(args.out_dir, tires, points=args.points, fmt=args.format,
+                            dpi=args.dpi, progress=print)
+    except OSError as exc:
+        raise CliError(f'cannot write figures to {args.out_dir}: {exc}')
+    return 0
