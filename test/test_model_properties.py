@@ -147,6 +147,6 @@ def test_structural_free_region_equivalent_damping_solves_eq64(side):
     WA = np.linspace(0.0, 150.0, 16)
     for KA, g in ((350.0, 0.2), (190.0, 0.5)):
         cwa = free_wave.structural_equivalent_CWA(WA, KA, g * KA, side)
-        d, b_f, b_a = free_wave.wave_numbers(WA, KA, cwa)
-        b = b_f if side > 0 else b_a
-        np.testing.assert_allclose(cwa * np.sqrt(d * d + b * b), g * KA, rtol=1e-10)
+        y, b_f_sq, b_a_sq = free_wave.wave_numbers_squared(WA, KA, cwa)
+        q_sq = y + (b_f_sq if side > 0 else b_a_sq)     # |q|², also on an overdamped side
+        np.testing.assert_allclose(cwa * np.sqrt(q_sq), g * KA, rtol=1e-10)

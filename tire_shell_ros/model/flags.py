@@ -23,6 +23,7 @@ class Flag(enum.IntFlag):
     OUT_OF_TABLE = 1 << 7          # table input clamped to the grid (never extrapolated)
     STALE_INPUT = 1 << 8           # node: an input older than stale_timeout
     REVERSED_ROTATION = 1 << 9     # Ω < 0 was solved as |Ω| (the model is for forward rolling)
+    OVERDAMPED_WAVE = 1 << 10      # Eq. 39 gives b² < 0 on a side: no oscillation; b reported 0
 
 
 def flag_names(mask):

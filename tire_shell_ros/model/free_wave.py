@@ -39,17 +39,14 @@ def decay_squared(WA, KA, CWA, max_iter=60):
     return y
 
 
-def wave_numbers(WA, KA, CWA):
-    """Decay d and wave numbers b_F, b_A from Eqs. 38-40.
+def wave_numbers_squared(WA, KA, CWA):
+    """d², b_F², b_A² from Eqs. 38-40, with the signs Eq. 39 gives.
 
     Eq. 39 with -d gives b_F and with +d gives b_A (Eq. 40). CWA/(4d) is computed as
     sqrt(C/d²), whose limit sqrt(-B) at CWA -> 0 past the critical speed keeps the undamped
-    wave numbers b² = (2+WA)/2 ± sqrt(-B) instead of 0/0.
-
-    Returns
-    -------
-    d, b_F, b_A : ndarray
-        Per radian. b is NaN where Eq. 39 gives b² < 0 (no oscillating free solution).
+    wave numbers b² = (2+WA)/2 ± sqrt(-B) instead of 0/0. b² < 0 means that side's free
+    solution does not oscillate (two real roots: overdamped); d² + b² is then still the product
+    of those roots, so |q| = sqrt(d² + b²) stays meaningful for Eq. 64.
     """
     WA, KA, CWA = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (WA, KA, CWA)))
     y = decay_squared(WA, KA, CWA)
@@ -57,10 +54,19 @@ def wave_numbers(WA, KA, CWA):
     with np.errstate(divide='ignore', invalid='ignore'):
         ratio = np.where(y > 0.0, np.sqrt((0.25 * CWA) ** 2 / y), np.sqrt(np.maximum(-B, 0.0)))
     half = 0.5 * (2.0 + WA)
-    with np.errstate(invalid='ignore'):
-        b_fwd = np.sqrt(y + ratio + half)          # Eq. 39 with -d (Eq. 40)
-        b_aft = np.sqrt(y - ratio + half)          # Eq. 39 with +d (Eq. 40)
-    return np.sqrt(y), b_fwd, b_aft
+    return y, y + ratio + half, y - ratio + half      # Eq. 39 with -d, +d (Eq. 40)
+
+
+def wave_numbers(WA, KA, CWA):
+    """Decay d and wave numbers b_F, b_A from Eqs. 38-40 (see ``wave_numbers_squared``).
+
+    Returns
+    -------
+    d, b_F, b_A : ndarray
+        Per radian; b = 0 on an overdamped side (b² < 0, no oscillation).
+    """
+    y, b_fwd_sq, b_aft_sq = wave_numbers_squared(WA, KA, CWA)
+    return np.sqrt(y), np.sqrt(np.maximum(b_fwd_sq, 0.0)), np.sqrt(np.maximum(b_aft_sq, 0.0))
 
 
 def critical_WA(KA):
@@ -90,9 +96,9 @@ def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
     result = np.zeros(WA.size)
 
     def mismatch(cwa, idx):
-        d, b_fwd, b_aft = wave_numbers(WA[idx], KA[idx], cwa)
-        b = b_fwd if side > 0 else b_aft
-        return cwa * np.sqrt(d * d + b * b) - gKA[idx]
+        y, b_fwd_sq, b_aft_sq = wave_numbers_squared(WA[idx], KA[idx], cwa)
+        q_sq = y + (b_fwd_sq if side > 0 else b_aft_sq)
+        return cwa * np.sqrt(np.maximum(q_sq, 0.0)) - gKA[idx]
 
     work = np.nonzero(gKA > 0.0)[0]
     lo = np.zeros(work.size)

@@ -174,13 +174,16 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
     # Free region (section V). The structural law's equivalent CWA differs fore and aft.
     if loss == contact_patch.VISCOUS:
         cwa_f = cwa_a = groups['CWA']
-        d_f, b_f, b_a = free_wave.wave_numbers(WA, KA, cwa_f)
-        d_a = d_f
+        y_f, b_f_sq, b_a_sq = free_wave.wave_numbers_squared(WA, KA, cwa_f)
+        y_a = y_f
     else:
         cwa_f = free_wave.structural_equivalent_CWA(WA, KA, coeff, +1)
         cwa_a = free_wave.structural_equivalent_CWA(WA, KA, coeff, -1)
-        d_f, b_f, _ = free_wave.wave_numbers(WA, KA, cwa_f)
-        d_a, _, b_a = free_wave.wave_numbers(WA, KA, cwa_a)
+        y_f, b_f_sq, _ = free_wave.wave_numbers_squared(WA, KA, cwa_f)
+        y_a, _, b_a_sq = free_wave.wave_numbers_squared(WA, KA, cwa_a)
+    d_f, d_a = np.sqrt(y_f), np.sqrt(y_a)
+    b_f, b_a = np.sqrt(np.maximum(b_f_sq, 0.0)), np.sqrt(np.maximum(b_a_sq, 0.0))
+    flags |= np.where((b_f_sq < 0.0) | (b_a_sq < 0.0), int(Flag.OVERDAMPED_WAVE), 0)
 
     wa_crit = free_wave.critical_WA(KA)
     critical_speed = omega_from_WA(tire, wa_crit) * tire.outer_radius_m
