@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up the venv (scripts/setup_venv.sh) and run the whole test suite against the INSTALLED
-# package. Extra arguments go to pytest, e.g. `bash scripts/test.sh -k layout`.
+# package. Extra arguments go to pytest, e.g. `bash scripts/test.sh -k layout` or
+# `bash scripts/test.sh test/test_installed.py` (named paths replace the default test/).
 set -euo pipefail
 
 repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -22,10 +23,28 @@ cd "${repo_root}"
 # The venv's pytest binary with importlib import mode: neither the repo root nor test/ is put
 # on sys.path, so `import tire_shell_ros` resolves to the installed copy in site-packages.
 # Any nonzero exit (failures, errors, or 5 = no test collected) fails the run.
+# A hung test (say, a DDS wait) must not eat CI's whole budget: stop pytest with SIGINT, so it
+# still prints what ran, after TIRE_SHELL_TEST_TIMEOUT seconds (the suite takes minutes).
+limit_s="${TIRE_SHELL_TEST_TIMEOUT:-2400}"
+extra=()
+if [ "${CI:-}" = "true" ]; then
+  extra+=(--durations=15)
+fi
+# Run test/ unless the arguments name test files or folders themselves.
+targets=("${repo_root}/test")
+for arg in "$@"; do
+  if [ -e "${arg}" ] || [ -e "${arg%%::*}" ]; then
+    targets=()
+    break
+  fi
+done
 status=0
-"${venv}/bin/pytest" --import-mode=importlib -p no:cacheprovider -ra \
-  --rootdir="${repo_root}" "${repo_root}/test" "$@" || status=$?
-if [ "${status}" -ne 0 ]; then
+timeout --signal=INT --kill-after=60 "${limit_s}" \
+  "${venv}/bin/pytest" --import-mode=importlib -p no:cacheprovider -ra \
+  --rootdir="${repo_root}" "${extra[@]}" "${targets[@]}" "$@" || status=$?
+if [ "${status}" -eq 124 ]; then
+  printf 'test: FAILED: the suite ran longer than %s s and was stopped\n' "${limit_s}" >&2
+elif [ "${status}" -ne 0 ]; then
   printf 'test: FAILED (pytest exit %s)\n' "${status}" >&2
 fi
 exit "${status}"

@@ -60,7 +60,9 @@ def _tags(root, tag):
 
 def _imported_top_level_modules(folder):
     """Map each third-party top-level import under ``folder`` to the files that import it."""
-    local = {p.stem for p in folder.glob('*.py')} | {p.parent.name for p in folder.glob('*/*.py')}
+    # Helper modules beside the tests and benchmarks (bench/ imports test/scalar_reference.py).
+    local = {p.stem for side in ('test', 'bench') for p in (folder.parent / side).glob('*.py')}
+    local |= {p.parent.name for p in folder.glob('*/*.py')}
     found = {}
     for path in sorted(folder.rglob('*.py')):
         tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
