@@ -1,0 +1,80 @@
+"""
+The default table of a tire: built on first use, cached, loaded from the cache afterwards.
+
+Cache files live in ``paths.cache_dir()`` (``$TIRE_SHELL_CACHE``, else
+``$XDG_CACHE_HOME/tire_shell_ros``, else ``~/.cache/tire_shell_ros``), named
+``<tire>-<loss>-<key>.npz`` where the key hashes the tire constants, the loss law, the model
+version, the grid spec and the file format version: a changed tire, model or grid never reuses
+a stale entry. A cache entry that fails validation is rebuilt with a warning.
+"""
+
+import hashlib
+import json
+import pathlib
+import re
+import warnings
+
+from tire_shell_ros import paths
+from tire_shell_ros.table.build import build_table, FORMAT_VERSION, GridSpec
+from tire_shell_ros.table.lookup import TableError
+from tire_shell_ros.table.table_file import load_table, model_version, save_table
+
+
+def _resolve_tire(tire_name_or_path):
+    from tire_shell_ros.model import Tire
+    if isinstance(tire_name_or_path, Tire):
+        return tire_name_or_path
+    from tire_shell_ros.tire_file import load_tire, TireFileError
+    try:
+        return load_tire(tire_name_or_path)
+    except TireFileError as exc:
+        raise TableError(str(exc)) from None
+
+
+def cache_key(tire, loss_law, spec):
+    """Hash of everything a cached table depends on (16 hex digits)."""
+    document = {'tire': tire.as_dict(), 'loss_law': loss_law, 'model': model_version(),
+                'grid': spec.as_dict(), 'format': FORMAT_VERSION}
+    text = json.dumps(document, sort_keys=True, separators=(',', ':'))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cache_path(tire_name_or_path, loss_law='viscous', spec=None):
+    """Where the default table of this tire and loss law is (or will be) cached."""
+    tire = _resolve_tire(tire_name_or_path)
+    spec = spec or GridSpec()
+    safe = re.sub(r'[^A-Za-z0-9._-]+', '_', tire.name) or 'tire'
+    key = cache_key(tire, loss_law, spec)
+    return pathlib.Path(paths.cache_dir()) / f'{safe}-{loss_law}-{key}.npz'
+
+
+def default_table(tire_name_or_path, loss_law='viscous', *, spec=None, progress=None):
+    """
+    Return the default table of a tire, building and caching it on first use.
+
+    Parameters
+    ----------
+    tire_name_or_path : str, pathlib.Path or Tire
+        Shipped tire name (``bias_ply_7.50x14``), YAML path or a ``Tire``.
+    loss_law : {'viscous', 'structural'}
+        Loss law.
+    spec : GridSpec, optional
+        Grid; default ``GridSpec()``.
+    progress : callable, optional
+        Called with progress messages while building.
+
+    """
+    tire = _resolve_tire(tire_name_or_path)
+    spec = spec or GridSpec()
+    path = cache_path(tire, loss_law, spec)
+    if path.exists():
+        try:
+            return load_table(path, tire=tire, loss_law=loss_law)
+        except TableError as exc:
+            warnings.warn(f'rebuilding the cached table: {exc}', RuntimeWarning, stacklevel=2)
+    table = build_table(tire, loss_law, spec, progress=progress)
+    try:
+        save_table(table, path, overwrite=True)
+    except TableError as exc:  # a read-only cache still gives a working (uncached) table
+        warnings.warn(f'could not cache the table: {exc}', RuntimeWarning, stacklevel=2)
+    return table

@@ -1,0 +1,340 @@
+"""
+The interpolation engine: one tabulated part of a table over (Ω, H, p0), pure numpy.
+
+A part stores node values on uniform axes of wheel speed Ω and inflation pressure p0. The
+deflection axis is not one uniform axis: at each (Ω, p0) node it is cut at the *boundaries*
+(0, contact onset, second-side onset, H_max) into segments, and each segment has its own
+uniform local coordinate t in [0, 1]:
+
+- ``linear``: H = lo + (hi - lo)·t (the no-contact range, where fields are smooth in H);
+- ``sqrt``: H = lo + (hi - lo)·t², i.e. t = sqrt((H - lo)/(hi - lo)). Just above an onset the
+  patch edges and the load grow like sqrt(H - H_c): in t they are smooth, so linear
+  interpolation in t meets the accuracy goal with few nodes where a plain H grid cannot.
+
+Lookup finds the cell arithmetically (uniform axes, precomputed strides), interpolates the
+boundaries at (Ω, p0) (cubic Hermite in Ω, exact for the Ω² dependence of the onset, linear in
+p0), picks the segment, and interpolates every stored field trilinearly in (Ω, t, p0) with the
+8 corner rows of one C-contiguous (cells, fields) array. Flags are never interpolated: each cell
+carries the OR of its 8 corner flags.
+"""
+
+import math
+
+import numpy as np
+
+from tire_shell_ros.model.flags import Flag
+
+SEGMENT_MAPS = ('linear', 'sqrt')
+_OUT = int(Flag.OUT_OF_TABLE)
+_INVALID = int(Flag.INPUT_INVALID)
+_REVERSED = int(Flag.REVERSED_ROTATION)
+# Points per chunk of a batch lookup: the (chunk, fields) temporaries stay in cache.
+CHUNK = 16384
+
+
+def uniform_axis(start, stop, count):
+    """Return ``count`` uniform nodes from ``start`` to ``stop`` (both included)."""
+    return np.linspace(float(start), float(stop), int(count))
+
+
+def node_deflections(anchor, lower, upper, segment_nodes, segment_maps):
+    """
+    Deflections [m] of every node row, shape (n_omega, n_p, rows).
+
+    Parameters
+    ----------
+    anchor : ndarray, shape (n_omega, n_p, K)
+        Each segment's unclamped lower boundary [m] (the onset may be below H = 0: contact at
+        any deflection): the origin of its ``sqrt`` coordinate.
+    lower, upper : ndarray, shape (n_omega, n_p, K)
+        Deflection of each segment's first and last node [m] (the contact side and the
+        no-contact side of an onset, a bisection tolerance apart, at a shared boundary).
+    segment_nodes : sequence of int
+        Nodes per segment (>= 2).
+    segment_maps : sequence of str
+        ``'linear'`` or ``'sqrt'`` per segment.
+
+    """
+    columns = []
+    for k, (count, kind) in enumerate(zip(segment_nodes, segment_maps)):
+        lo, hi = lower[..., k:k + 1], upper[..., k:k + 1]
+        tau = np.linspace(0.0, 1.0, int(count))
+        if kind == 'linear':
+            columns.append(lo + (hi - lo) * tau)
+            continue
+        origin = np.minimum(anchor[..., k:k + 1], lo)
+        t0, span = _sqrt_start(origin, lo, hi)
+        t = t0 + (1.0 - t0) * tau
+        columns.append(np.clip(origin + span * t * t, lo, hi))
+    return np.concatenate(columns, axis=-1)
+
+
+def _sqrt_start(origin, lo, hi):
+    """T of the segment's first node in t = sqrt((H - origin)/(hi - origin)), and hi - origin."""
+    span = hi - origin
+    with np.errstate(divide='ignore', invalid='ignore'):
+        t0 = np.where(span > 0.0, np.sqrt(np.maximum(lo - origin, 0.0) / span), 0.0)
+    return t0, span
+
+
+class GridPart:
+    """
+    One tabulated part: node arrays plus the precomputed lookup machinery.
+
+    Parameters
+    ----------
+    omega_nodes, pressure_nodes : ndarray
+        Uniform axes [rad/s], [Pa], at least 2 nodes each, increasing.
+    boundaries : ndarray, shape (n_omega, n_p, K + 1)
+        Deflection segment boundaries [m]; the first is the table's lowest deflection and the
+        last its highest, the same at every node.
+    segment_nodes, segment_maps : sequence
+        Nodes and coordinate map of each of the K segments.
+    values : ndarray, shape (n_omega, n_p, rows, n_fields)
+        Node values of the interpolated fields, rows = sum(segment_nodes).
+    flags : ndarray of int64, shape (n_omega, n_p, rows)
+        Node flags (``model.flags.Flag`` masks).
+
+    """
+
+    def __init__(self, omega_nodes, pressure_nodes, boundaries, segment_nodes, segment_maps,
+                 values, flags):
+        self.omega_nodes = np.asarray(omega_nodes, dtype=float)
+        self.pressure_nodes = np.asarray(pressure_nodes, dtype=float)
+        self.boundaries = np.ascontiguousarray(boundaries, dtype=float)
+        self.segment_nodes = tuple(int(n) for n in segment_nodes)
+        self.segment_maps = tuple(segment_maps)
+        self.values = np.ascontiguousarray(values, dtype=float)
+        self.flags = np.ascontiguousarray(flags, dtype=np.int64)
+        n_o, n_p = self.omega_nodes.size, self.pressure_nodes.size
+        self.n_fields = self.values.shape[-1]
+        self.rows = sum(self.segment_nodes)
+        self.segments = len(self.segment_nodes)
+        self.o_min, self.o_max = float(self.omega_nodes[0]), float(self.omega_nodes[-1])
+        self.p_min, self.p_max = float(self.pressure_nodes[0]), float(self.pressure_nodes[-1])
+        # A degenerate axis (one repeated value, e.g. the rest part at Ω = 0) has step 0.
+        self.o_step = (self.o_max - self.o_min) / (n_o - 1)
+        self.p_step = (self.p_max - self.p_min) / (n_p - 1)
+        self.o_inv = 1.0 / self.o_step if self.o_step > 0 else 0.0
+        self.p_inv = 1.0 / self.p_step if self.p_step > 0 else 0.0
+        self.n_o, self.n_p = n_o, n_p
+        self.h_min = float(self.boundaries[0, 0, 0])
+        self.h_max = float(self.boundaries[0, 0, -1])
+        # Strides of the flattened (n_o, n_p, rows) cell index.
+        self.s_o = n_p * self.rows
+        self.s_p = self.rows
+        self.flat_values = self.values.reshape(-1, self.n_fields)
+        offsets = np.concatenate([[0], np.cumsum(self.segment_nodes)[:-1]]).astype(np.int64)
+        self.offsets = offsets
+        self.offsets_list = offsets.tolist()
+        self.nodes_arr = np.asarray(self.segment_nodes, dtype=np.int64)
+        self.sqrt_arr = np.asarray([m == 'sqrt' for m in self.segment_maps])
+        # dB/dΩ at the nodes, second order everywhere (exact for the Ω² of the onset).
+        if n_o >= 3 and self.o_step > 0:
+            self.boundary_slopes = np.gradient(self.boundaries, self.o_step, axis=0,
+                                               edge_order=2)
+        else:
+            self.boundary_slopes = np.zeros_like(self.boundaries)
+        self.flat_bounds = np.ascontiguousarray(self.boundaries.reshape(n_o * n_p, -1))
+        self.flat_slopes = np.ascontiguousarray(
+            (self.boundary_slopes * self.o_step).reshape(n_o * n_p, -1))
+        self.cell_flags = self._cell_flags().ravel()
+        self.bounds_list = self.flat_bounds.tolist()
+        self.slopes_list = self.flat_slopes.tolist()
+        # Each node's own sqrt coordinate: its first row sits at t0 = t(lo) of
+        # t = sqrt((H - origin)/(hi - origin)), origin being the unclamped onset.
+        ordered = np.maximum.accumulate(
+            np.clip(self.flat_bounds, self.h_min, self.h_max), axis=1)
+        lo, hi = ordered[:, :-1], ordered[:, 1:]
+        origin = np.where(self.sqrt_arr, np.minimum(self.flat_bounds[:, :-1], lo), lo)
+        t0, _span = _sqrt_start(origin, lo, hi)
+        t0 = np.where(self.sqrt_arr, np.minimum(t0, 1.0), 0.0)
+        self.node_t0 = np.ascontiguousarray(t0)
+        with np.errstate(divide='ignore'):
+            self.node_scale = np.ascontiguousarray(
+                np.where(t0 < 1.0, 1.0 / (1.0 - t0), 0.0))
+        self.t0_list = self.node_t0.tolist()
+        self.scale_list = self.node_scale.tolist()
+
+    def _cell_flags(self):
+        """OR of the 8 corner flags of every cell, stored at the cell's lowest corner."""
+        f = self.flags
+        hi_o = np.concatenate([f[1:], f[-1:]], axis=0)
+        f = f | hi_o
+        hi_p = np.concatenate([f[:, 1:], f[:, -1:]], axis=1)
+        f = f | hi_p
+        hi_r = np.concatenate([f[:, :, 1:], f[:, :, -1:]], axis=2)
+        # A cell never spans two segments: the row above a segment's top row is not OR-ed in.
+        tops = np.cumsum(self.segment_nodes) - 1
+        hi_r[:, :, tops] = f[:, :, tops]
+        return f | hi_r
+
+    # ---------------------------------------------------------------- vector path
+    def locate(self, omega, deflection, pressure):
+        """
+        Corner rows and weights for clamped, valid inputs (1-D arrays).
+
+        The query's segment coordinate t comes from the boundaries interpolated at (Ω, p0);
+        each of the 4 (Ω, p0) corner nodes then finds t among its own rows (which start at
+        its own t0), so the 8 corners are 4 pairs of rows, one pair per corner node.
+
+        Returns
+        -------
+        bases : list of 4 ndarray of int64
+            Flat row index of the lower row at corners (i, j), (i, j+1), (i+1, j), (i+1, j+1).
+        fracs : list of 4 ndarray
+            Fraction between that row and the next (may leave [0, 1] slightly: a corner
+            whose onset is below H = 0 extends its first row linearly).
+        fo, fp : ndarray
+            Fractions along Ω and p0.
+
+        """
+        i, fo, j, fp = self._cell(omega, pressure)
+        raw = self._raw_bounds(i, fo, j, fp)
+        bounds = self._order(raw)
+        inner = bounds[:, 1:-1]
+        seg = (deflection[:, None] >= inner).sum(axis=1) if inner.shape[1] else np.zeros(
+            deflection.shape, dtype=np.int64)
+        lo = np.take_along_axis(bounds, seg[:, None], axis=1)[:, 0]
+        hi = np.take_along_axis(bounds, seg[:, None] + 1, axis=1)[:, 0]
+        is_sqrt = self.sqrt_arr[seg]
+        origin = np.where(is_sqrt, np.minimum(
+            np.take_along_axis(raw, seg[:, None], axis=1)[:, 0], lo), lo)
+        span = hi - origin
+        with np.errstate(divide='ignore', invalid='ignore'):
+            r = np.clip(np.where(span > 0.0, (deflection - origin) / span, 0.0), 0.0, 1.0)
+        t = np.where(is_sqrt, np.sqrt(r), r)
+        count = self.nodes_arr[seg]
+        last = count - 2
+        steps = (count - 1).astype(float)
+        offset = self.offsets[seg]
+        i1 = np.minimum(i + 1, self.n_o - 1)
+        j1 = np.minimum(j + 1, self.n_p - 1)
+        bases, fracs = [], []
+        for ii, jj in ((i, j), (i, j1), (i1, j), (i1, j1)):
+            node = ii * self.n_p + jj
+            t0 = self.node_t0[node, seg]
+            tau = (t - t0) * self.node_scale[node, seg]
+            u = tau * steps
+            m = np.clip(np.floor(u).astype(np.int64), 0, last)
+            bases.append(node * self.rows + offset + m)
+            fracs.append(np.minimum(u - m, 1.0))
+        return bases, fracs, fo, fp
+
+    def _cell(self, omega, pressure):
+        x = (omega - self.o_min) * self.o_inv
+        i = np.minimum(x.astype(np.int64), max(self.n_o - 2, 0))
+        y = (pressure - self.p_min) * self.p_inv
+        j = np.minimum(y.astype(np.int64), max(self.n_p - 2, 0))
+        return i, x - i, j, y - j
+
+    def boundaries_at(self, omega, pressure):
+        """Segment boundaries [m] at clamped 1-D (Ω, p0), clamped and ordered: (N, K + 1)."""
+        return self._order(self._raw_bounds(*self._cell(omega, pressure)))
+
+    def _order(self, raw):
+        return np.maximum.accumulate(np.clip(raw, self.h_min, self.h_max), axis=1)
+
+    def _raw_bounds(self, i, fo, j, fp):
+        """Interpolate the stored (unclamped) boundaries: cubic Hermite in Ω, linear in p0."""
+        i1 = np.minimum(i + 1, self.n_o - 1)
+        j1 = np.minimum(j + 1, self.n_p - 1)
+        fo2 = fo * fo
+        fo3 = fo2 * fo
+        h00 = (2.0 * fo3 - 3.0 * fo2 + 1.0)[:, None]
+        h10 = (fo3 - 2.0 * fo2 + fo)[:, None]
+        h01 = (3.0 * fo2 - 2.0 * fo3)[:, None]
+        h11 = (fo3 - fo2)[:, None]
+        fb, fs = self.flat_bounds, self.flat_slopes
+        k00, k10 = i * self.n_p + j, i1 * self.n_p + j
+        k01, k11 = i * self.n_p + j1, i1 * self.n_p + j1
+        b_lo = h00 * fb[k00] + h10 * fs[k00] + h01 * fb[k10] + h11 * fs[k10]
+        b_hi = h00 * fb[k01] + h10 * fs[k01] + h01 * fb[k11] + h11 * fs[k11]
+        return b_lo + fp[:, None] * (b_hi - b_lo)
+
+    def interpolate(self, bases, fracs, fo, fp):
+        """Interpolate all fields at located points: (N, n_fields) values, cell flags."""
+        v = self.flat_values
+        rows = []
+        for base, frac in zip(bases, fracs):
+            a = v[base]
+            a += frac[:, None] * (v[base + 1] - a)
+            rows.append(a)
+        lo, hi = rows[0], rows[2]
+        fp2 = fp[:, None]
+        lo += fp2 * (rows[1] - lo)
+        hi += fp2 * (rows[3] - hi)
+        lo += fo[:, None] * (hi - lo)
+        cell = self.cell_flags
+        flags = cell[bases[0]] | cell[bases[1]] | cell[bases[2]] | cell[bases[3]]
+        return lo, flags
+
+    # ---------------------------------------------------------------- scalar path
+    def point(self, omega, deflection, pressure):
+        """One clamped, valid point: (row of n_fields values, flags int)."""
+        x = (omega - self.o_min) * self.o_inv
+        i = min(int(x), max(self.n_o - 2, 0))
+        fo = x - i
+        y = (pressure - self.p_min) * self.p_inv
+        j = min(int(y), max(self.n_p - 2, 0))
+        fp = y - j
+        n_p = self.n_p
+        i1 = min(i + 1, self.n_o - 1)
+        j1 = min(j + 1, n_p - 1)
+        fo2 = fo * fo
+        fo3 = fo2 * fo
+        h00 = 2.0 * fo3 - 3.0 * fo2 + 1.0
+        h10 = fo3 - 2.0 * fo2 + fo
+        h01 = 3.0 * fo2 - 2.0 * fo3
+        h11 = fo3 - fo2
+        k00, k01, k10, k11 = i * n_p + j, i * n_p + j1, i1 * n_p + j, i1 * n_p + j1
+        bl, sl = self.bounds_list, self.slopes_list
+        b00, b10, b01, b11 = bl[k00], bl[k10], bl[k01], bl[k11]
+        s00, s10, s01, s11 = sl[k00], sl[k10], sl[k01], sl[k11]
+        seg = 0
+        lo = origin = self.h_min
+        hi = self.h_max
+        prev = self.h_min
+        for k in range(1, self.segments):
+            bk_lo = h00 * b00[k] + h10 * s00[k] + h01 * b10[k] + h11 * s10[k]
+            bk_hi = h00 * b01[k] + h10 * s01[k] + h01 * b11[k] + h11 * s11[k]
+            raw = bk_lo + fp * (bk_hi - bk_lo)
+            bk = prev if raw < prev else (hi if raw > hi else raw)
+            if deflection >= bk:
+                seg, lo, origin = k, bk, raw if raw < bk else bk
+            else:
+                hi = bk
+                break
+            prev = bk
+        if self.segment_maps[seg] == 'sqrt':
+            span = hi - origin
+            r = (deflection - origin) / span if span > 0.0 else 0.0
+            t = math.sqrt(0.0 if r < 0.0 else (1.0 if r > 1.0 else r))
+        else:
+            span = hi - lo
+            r = (deflection - lo) / span if span > 0.0 else 0.0
+            t = 0.0 if r < 0.0 else (1.0 if r > 1.0 else r)
+        count = self.segment_nodes[seg]
+        steps = count - 1
+        offset = self.offsets_list[seg]
+        t0s, scales = self.t0_list, self.scale_list
+        index, fracs = [], []
+        for node in (k00, k01, k10, k11):
+            u = (t - t0s[node][seg]) * scales[node][seg] * steps
+            m = math.floor(u)
+            m = 0 if m < 0 else (count - 2 if m > count - 2 else m)
+            f = u - m
+            base = node * self.rows + offset + m
+            index.append(base)
+            index.append(base + 1)
+            fracs.append(f if f < 1.0 else 1.0)
+        f00, f01, f10, f11 = fracs
+        go, gp = 1.0 - fo, 1.0 - fp
+        w00, w01, w10, w11 = go * gp, go * fp, fo * gp, fo * fp
+        weights = np.array([w00 * (1.0 - f00), w00 * f00, w01 * (1.0 - f01), w01 * f01,
+                            w10 * (1.0 - f10), w10 * f10, w11 * (1.0 - f11), w11 * f11])
+        rows = self.flat_values[index]
+        cell = self.cell_flags
+        flags = (int(cell[index[0]]) | int(cell[index[2]]) | int(cell[index[4]])
+                 | int(cell[index[6]]))
+        return weights @ rows, flags

@@ -1,0 +1,334 @@
+"""
+``TireTable``: the model's solution, precomputed, looked up in microseconds.
+
+A table holds one or two grid parts (``GridPart``): ``rolling`` over the whole speed range
+and, for a loss law that is discontinuous at rest (structural damping acts at every speed above
+zero and not at Ω = 0, Eq. 56), a ``rest`` part used at exactly Ω = 0.
+"""
+
+import math
+
+import numpy as np
+
+from tire_shell_ros.model import Flag, SOLUTION_FIELDS
+from tire_shell_ros.table.grid import CHUNK
+
+# Fields computed exactly from the (clamped) inputs instead of interpolated.
+EXACT_FIELDS = ('omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'theta0')
+STORED_FIELDS = tuple(f for f in SOLUTION_FIELDS if f not in EXACT_FIELDS and f != 'flags')
+# The first boundary above the no-contact segment: the forward contact onset.
+ONSET_BOUNDARY = 1
+
+_OUT = int(Flag.OUT_OF_TABLE)
+_INVALID = int(Flag.INPUT_INVALID)
+_REVERSED = int(Flag.REVERSED_ROTATION)
+_NO_CONTACT = int(Flag.NO_CONTACT)
+
+
+class TableError(Exception):
+    """A table file that cannot be used (names the file and what is wrong), or a bad request."""
+
+
+class TireTable:
+    """
+    A lookup table of the shell model for one tire and loss law.
+
+    Parameters
+    ----------
+    header : dict
+        The self-describing header (axes, fields, units, tire, loss law, model version...).
+    tire : tire_shell_ros.model.Tire
+        The tire the table was built for.
+    parts : dict
+        ``{'rolling': GridPart, 'rest': GridPart or None}``.
+    path : pathlib.Path, optional
+        Where the table was loaded from.
+
+    """
+
+    def __init__(self, header, tire, parts, path=None):
+        self.header = header
+        self.tire = tire
+        self.loss_law = header['loss_law']
+        self.path = path
+        self.fields = tuple(header['fields'])
+        self.rolling = parts['rolling']
+        self.rest = parts.get('rest')
+        self.a0 = float(tire.outer_radius_m)
+        self.omega_range = (self.rolling.o_min, self.rolling.o_max)
+        self.deflection_range = (self.rolling.h_min, self.rolling.h_max)
+        self.pressure_range = (self.rolling.p_min, self.rolling.p_max)
+        self._load_index = self.fields.index('load_N')
+        self._nan_row = np.full(len(self.fields), np.nan)
+
+    @classmethod
+    def load(cls, path, *, tire=None, loss_law=None, check_model=True):
+        """Load and validate a table file; see ``table_file.load_table``."""
+        from tire_shell_ros.table.table_file import load_table
+        return load_table(path, tire=tire, loss_law=loss_law, check_model=check_model)
+
+    def save(self, path, *, overwrite=False):
+        """Write the table to ``path`` (.npz, no pickle); see ``table_file.save_table``."""
+        from tire_shell_ros.table.table_file import save_table
+        save_table(self, path, overwrite=overwrite)
+
+    # ---------------------------------------------------------------- lookup
+    def lookup(self, omega_rad_s, deflection_m, pressure_Pa=None):
+        """
+        Evaluate the table at operating points (broadcast arrays, or one scalar point).
+
+        Parameters
+        ----------
+        omega_rad_s : array_like
+            Wheel speed Ω [rad/s]; Ω < 0 is looked up as |Ω| and flagged REVERSED_ROTATION.
+        deflection_m : array_like
+            Deflection H [m].
+        pressure_Pa : array_like, optional
+            Inflation pressure p0 [Pa]; default the tire's.
+
+        Returns
+        -------
+        dict
+            Field -> array of the broadcast shape (numpy scalars for a scalar point), the
+            ``model.SOLUTION_FIELDS``. Inputs outside the grid are clamped to it (never
+            extrapolated) and flagged OUT_OF_TABLE; ``omega_rad_s``, ``deflection_m`` and
+            ``pressure_Pa`` are the values used. NaN/Inf, H < 0 or p0 < 0 give NaN outputs and
+            INPUT_INVALID. ``flags`` (int64) is the OR of the enclosing cell's node flags.
+
+        """
+        if pressure_Pa is None:
+            pressure_Pa = self.tire.inflation_pressure_Pa
+        if (type(omega_rad_s) in _SCALARS and type(deflection_m) in _SCALARS
+                and type(pressure_Pa) in _SCALARS):
+            return self._lookup_scalar(float(omega_rad_s), float(deflection_m),
+                                       float(pressure_Pa))
+        return self._lookup_array(omega_rad_s, deflection_m, pressure_Pa)
+
+    def _clamp_scalar(self, omega, deflection, pressure):
+        flags = 0
+        if omega < 0.0:
+            omega = -omega
+            flags |= _REVERSED
+        part = self.rolling
+        if omega > part.o_max:
+            omega, flags = part.o_max, flags | _OUT
+        elif omega < part.o_min:
+            omega, flags = part.o_min, flags | _OUT
+        if deflection > part.h_max:
+            deflection, flags = part.h_max, flags | _OUT
+        elif deflection < part.h_min:
+            deflection, flags = part.h_min, flags | _OUT
+        if pressure > part.p_max:
+            pressure, flags = part.p_max, flags | _OUT
+        elif pressure < part.p_min:
+            pressure, flags = part.p_min, flags | _OUT
+        if omega == 0.0 and self.rest is not None:
+            part = self.rest
+        return part, omega, deflection, pressure, flags
+
+    def _lookup_scalar(self, omega, deflection, pressure):
+        if not (math.isfinite(omega) and math.isfinite(deflection) and math.isfinite(pressure)
+                and deflection >= 0.0 and pressure >= 0.0):
+            return self._invalid_scalar(omega, deflection, pressure)
+        part, omega, deflection, pressure, flags = self._clamp_scalar(
+            omega, deflection, pressure)
+        row, cell_flags = part.point(omega, deflection, pressure)
+        out = dict(zip(self.fields, row))
+        out['omega_rad_s'] = np.float64(omega)
+        out['speed_mps'] = np.float64(omega * self.a0)
+        out['deflection_m'] = np.float64(deflection)
+        out['pressure_Pa'] = np.float64(pressure)
+        out['theta0'] = np.float64(math.acos(1.0 - deflection / self.a0))
+        out['flags'] = np.int64(flags | cell_flags)
+        return out
+
+    def _invalid_scalar(self, omega, deflection, pressure):
+        out = dict(zip(self.fields, self._nan_row))
+        out['omega_rad_s'] = np.float64(omega)
+        out['speed_mps'] = np.float64(np.nan)
+        out['deflection_m'] = np.float64(deflection)
+        out['pressure_Pa'] = np.float64(pressure)
+        out['theta0'] = np.float64(np.nan)
+        out['flags'] = np.int64(_INVALID)
+        return out
+
+    def _clamp_arrays(self, omega_rad_s, deflection_m, pressure_Pa):
+        """Broadcast, validate and clamp: 1-D (omega, H, p, flags, invalid, shape)."""
+        om, H, p = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                         for x in (omega_rad_s, deflection_m, pressure_Pa)))
+        shape = om.shape
+        om, H, p = om.ravel(), H.ravel(), p.ravel()
+        with np.errstate(invalid='ignore'):
+            invalid = ~(np.isfinite(om) & np.isfinite(H) & np.isfinite(p) & (H >= 0.0)
+                        & (p >= 0.0))
+        part = self.rolling
+        flags = np.where(om < 0.0, _REVERSED, 0).astype(np.int64)
+        oa = np.abs(om)
+        oc = np.clip(oa, part.o_min, part.o_max)
+        hc = np.clip(H, part.h_min, part.h_max)
+        pc = np.clip(p, part.p_min, part.p_max)
+        flags |= np.where((oc != oa) | (hc != H) | (pc != p), _OUT, 0)
+        if invalid.any():
+            oc = np.where(invalid, part.o_min, oc)
+            hc = np.where(invalid, part.h_min, hc)
+            pc = np.where(invalid, part.p_min, pc)
+            flags = np.where(invalid, _INVALID, flags)
+        return oc, hc, pc, flags, invalid, shape, (om, H, p)
+
+    def _interpolate(self, oc, hc, pc):
+        """All stored fields (N, F) and cell flags at clamped valid 1-D inputs."""
+        n = oc.size
+        out = np.empty((n, len(self.fields)))
+        cell = np.empty(n, dtype=np.int64)
+        parts = [(self.rolling, None)]
+        if self.rest is not None:
+            at_rest = oc == 0.0
+            if at_rest.any():
+                parts = [(self.rolling, np.nonzero(~at_rest)[0]),
+                         (self.rest, np.nonzero(at_rest)[0])]
+        for part, index in parts:
+            o_, h_, p_ = (oc, hc, pc) if index is None else (oc[index], hc[index], pc[index])
+            m = o_.size
+            for start in range(0, m, CHUNK):
+                sl = slice(start, min(start + CHUNK, m))
+                values, fl = part.interpolate(*part.locate(o_[sl], h_[sl], p_[sl]))
+                if index is None:
+                    out[sl] = values
+                    cell[sl] = fl
+                else:
+                    out[index[sl]] = values
+                    cell[index[sl]] = fl
+        return out, cell
+
+    def _lookup_array(self, omega_rad_s, deflection_m, pressure_Pa):
+        oc, hc, pc, flags, invalid, shape, raw = self._clamp_arrays(
+            omega_rad_s, deflection_m, pressure_Pa)
+        values, cell = self._interpolate(oc, hc, pc)
+        flags |= np.where(invalid, 0, cell)
+        if invalid.any():
+            values[invalid] = np.nan
+        out = {name: values[:, k].reshape(shape) for k, name in enumerate(self.fields)}
+        speed = oc * self.a0
+        theta0 = np.arccos(1.0 - hc / self.a0)
+        if invalid.any():
+            oc, hc, pc = (np.where(invalid, r, c) for r, c in zip(raw, (oc, hc, pc)))
+            speed = np.where(invalid, np.nan, speed)
+            theta0 = np.where(invalid, np.nan, theta0)
+        out['omega_rad_s'] = oc.reshape(shape)
+        out['speed_mps'] = speed.reshape(shape)
+        out['deflection_m'] = hc.reshape(shape)
+        out['pressure_Pa'] = pc.reshape(shape)
+        out['theta0'] = theta0.reshape(shape)
+        out['flags'] = flags.reshape(shape)
+        return {name: out[name] for name in SOLUTION_FIELDS}
+
+    # ---------------------------------------------------------------- inverse
+    def onset_deflection(self, omega_rad_s, pressure_Pa=None):
+        """Deflection [m] at which the contact patch appears, interpolated from the table."""
+        if pressure_Pa is None:
+            pressure_Pa = self.tire.inflation_pressure_Pa
+        oc, _hc, pc, _flags, invalid, shape, _raw = self._clamp_arrays(
+            omega_rad_s, 0.0, pressure_Pa)
+        onset = self._onset(oc, pc)
+        return np.where(invalid, np.nan, onset).reshape(shape)
+
+    def _onset(self, oc, pc):
+        onset = np.empty(oc.size)
+        for part, index in self._split_rest(oc):
+            o_, p_ = (oc, pc) if index is None else (oc[index], pc[index])
+            bounds = part.boundaries_at(o_, p_)
+            if index is None:
+                onset[:] = bounds[:, ONSET_BOUNDARY]
+            else:
+                onset[index] = bounds[:, ONSET_BOUNDARY]
+        return onset
+
+    def _split_rest(self, oc):
+        if self.rest is not None:
+            at_rest = oc == 0.0
+            if at_rest.any():
+                return [(self.rolling, np.nonzero(~at_rest)[0]),
+                        (self.rest, np.nonzero(at_rest)[0])]
+        return [(self.rolling, None)]
+
+    def _load_at(self, oc, hc, pc):
+        values, _cell = self._interpolate(oc, hc, pc)
+        return values[:, self._load_index]
+
+    def deflection_for_load(self, load_N, omega_rad_s, pressure_Pa=None, *, return_flags=False,
+                            iterations=48):
+        """
+        Deflection H [m] that carries ``load_N`` at (Ω, p0): the table's own inverse.
+
+        The table's load is monotone in H above the contact onset, so a vectorized bisection on
+        the interpolated load inverts it to ~1e-14 m: ``lookup`` at the returned deflection gives
+        back the requested load.
+
+        Parameters
+        ----------
+        load_N : array_like
+            Vertical load [N].
+        omega_rad_s, pressure_Pa : array_like
+            Operating point, as for ``lookup``.
+        return_flags : bool
+            Also return an int64 flag mask: NO_CONTACT where load <= 0 (the onset deflection is
+            returned), OUT_OF_TABLE where the load is below the smallest load with contact (the
+            onset deflection) or above the load at the table's largest deflection (that
+            deflection), INPUT_INVALID (NaN) for NaN inputs.
+        iterations : int
+            Bisection steps (48 halve the deflection range to ~1e-16 m).
+
+        Returns
+        -------
+        ndarray, or (ndarray, ndarray)
+            Deflection [m] of the broadcast shape, and the flags if asked.
+
+        """
+        if pressure_Pa is None:
+            pressure_Pa = self.tire.inflation_pressure_Pa
+        load, om, p = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                            for x in (load_N, omega_rad_s, pressure_Pa)))
+        shape = load.shape
+        load = load.ravel()
+        oc, _hc, pc, flags, invalid, _shape, _raw = self._clamp_arrays(om, 0.0, p)
+        invalid |= ~np.isfinite(load)
+        flags = np.where(invalid, _INVALID, flags & ~_OUT)
+        flags |= np.where(~invalid & ((oc != np.abs(om.ravel())) | (pc != p.ravel())), _OUT, 0)
+        h_max = self.rolling.h_max
+        lo = np.minimum(self._onset(oc, pc), h_max)
+        hi = np.full(lo.shape, h_max)
+        load_lo = self._load_at(oc, lo, pc)
+        load_hi = self._load_at(oc, hi, pc)
+        below = load <= load_lo
+        above = load > load_hi
+        work = np.nonzero(~(below | above | invalid))[0]
+        if work.size:
+            a, b = lo[work], hi[work]
+            o_w, p_w, target = oc[work], pc[work], load[work]
+            for _ in range(iterations):
+                mid = 0.5 * (a + b)
+                up = self._load_at(o_w, mid, p_w) < target
+                a = np.where(up, mid, a)
+                b = np.where(up, b, mid)
+            lo[work] = b
+        result = np.where(above, hi, lo)
+        flags |= np.where(~invalid & (load <= 0.0), _NO_CONTACT, 0)
+        flags |= np.where(~invalid & ((below & (load > 0.0)) | above), _OUT, 0)
+        result = np.where(invalid, np.nan, result).reshape(shape)
+        if return_flags:
+            return result, flags.reshape(shape)
+        return result
+
+    def describe(self):
+        """One-paragraph summary: tire, loss law, axes and node counts."""
+        h = self.header
+        axes = h['axes']
+        return (f"table for {self.tire.name} ({self.loss_law} loss), model {h['model_version']}: "
+                f"Ω {axes['omega']['min']:g}..{axes['omega']['max']:g} rad/s "
+                f"({axes['omega']['count']} nodes), H {axes['deflection']['min']:g}.."
+                f"{axes['deflection']['max']:g} m ({self.rolling.rows} rows in "
+                f"{self.rolling.segments} segments), p0 {axes['pressure']['min']:g}.."
+                f"{axes['pressure']['max']:g} Pa ({axes['pressure']['count']} nodes)")
+
+
+_SCALARS = (float, int, np.float64, np.float32, np.int64, np.int32)
