@@ -29,6 +29,8 @@ FIELDS = {
 OPTIONAL = {
     ('validity', 'near_critical_fraction'): ('near_critical_fraction', 0.0, 1.0, False),
     ('validity', 'weak_decay_threshold'): ('weak_decay_threshold', 0.0, 1.0, False),
+    ('validity', 'max_speed_mps'): ('max_speed_mps', 0.0, 1e4, False),
+    ('validity', 'max_pressure_Pa'): ('max_pressure_Pa', 0.0, 1e9, False),
 }
 KNOWN_TOP = {'name', 'description', 'provenance', 'shell', 'foundation', 'loss',
              'inflation_pressure_Pa', 'validity'}

@@ -23,3 +23,5 @@ inflation_pressure_Pa: 165474.18  # 24 psi
 validity:
   near_critical_fraction: 0.9   # flag near_critical_speed above 90 % of the critical speed
   weak_decay_threshold: 0.1     # flag weak_wave_decay where exp(-d*pi) > 0.1 (Eq. 41b, 44)
+  max_speed_mps: 150.0          # faster is invalid input, not physics (540 km/h)
+  max_pressure_Pa: 1000000.0    # higher inflation is invalid input (10 bar)

@@ -142,7 +142,9 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
     with np.errstate(invalid='ignore'):
         theta0_in = np.arccos(np.clip(1.0 - H_in / tire.outer_radius_m, -1.0, 1.0))
         invalid = (~np.isfinite(omega_in) | ~np.isfinite(H_in) | ~np.isfinite(p_in)
-                   | (H_in < 0.0) | (p_in < 0.0) | ~(theta0_in <= MAX_THETA0))
+                   | (H_in < 0.0) | (p_in < 0.0) | ~(theta0_in <= MAX_THETA0)
+                   | (np.abs(omega_in) * tire.outer_radius_m > tire.max_speed_mps)
+                   | (p_in > tire.max_pressure_Pa))
     flags |= np.where(invalid, int(Flag.INPUT_INVALID), 0)
     flags |= np.where(~invalid & (omega_in < 0.0), int(Flag.REVERSED_ROTATION), 0)
     # Solve the invalid points at a harmless stand-in and blank them at the end.

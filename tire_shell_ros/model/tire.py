@@ -41,6 +41,10 @@ class Tire:
     weak_decay_threshold : float
         Flag WEAK_WAVE_DECAY where exp(-d·π) exceeds this: the wave has not died out by the top of
         the wheel, so dropping the growing exponentials (Eq. 41b, 44) is not justified.
+    max_speed_mps : float
+        Speeds above this are invalid input (NaN + INPUT_INVALID), not extrapolated physics.
+    max_pressure_Pa : float
+        Inflation pressures above this are invalid input.
     """
 
     name: str
@@ -56,6 +60,8 @@ class Tire:
     inflation_pressure_Pa: float
     near_critical_fraction: float = 0.9
     weak_decay_threshold: float = 0.1
+    max_speed_mps: float = 150.0
+    max_pressure_Pa: float = 1.0e6
 
     @property
     def alpha2(self):
