@@ -5,7 +5,9 @@ The verb runs once per session on a few speed samples into a temporary folder; t
 checked at spot points against ``solve()`` and ``profiles`` directly, in the report's units.
 """
 
+import contextlib
 import csv
+import io
 import pathlib
 import subprocess
 import sys
@@ -30,11 +32,19 @@ PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 
 @pytest.fixture(scope='module')
-def out_dir(tmp_path_factory):
-    """Run the verb once; return the folder it wrote."""
+def run_once(tmp_path_factory):
+    """Run the verb once; return the folder it wrote and what it printed."""
     out = tmp_path_factory.mktemp('figures')
-    assert main(['figures', '-o', str(out), '--points', str(POINTS), '--dpi', '40']) == 0
-    return out
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(['figures', '-o', str(out), '--points', str(POINTS), '--dpi', '40'])
+    assert code == 0
+    return out, printed.getvalue()
+
+
+@pytest.fixture(scope='module')
+def out_dir(run_once):
+    return run_once[0]
 
 
 @pytest.fixture(scope='module')
@@ -72,12 +82,21 @@ def test_every_figure_is_a_png(out_dir):
         assert data[:8] == PNG_MAGIC and len(data) > 5000, stem
 
 
-def test_progress_line_per_figure(tmp_path, capsys):
-    assert main(['figures', '-o', str(tmp_path), '--points', '3', '--dpi', '30']) == 0
-    lines = capsys.readouterr().out.splitlines()
+def test_progress_line_per_figure(run_once):
+    lines = run_once[1].splitlines()
     for stem in EXPECTED:
         assert sum(f'{stem}.png' in line for line in lines) == 1, stem
     assert any('series.csv' in line for line in lines)
+
+
+def test_default_out_dir_and_svg(tmp_path, monkeypatch):
+    """``tire-shell figures --format svg`` writes into ./figures by default."""
+    monkeypatch.chdir(tmp_path)
+    assert main(['figures', '--format', 'svg', '--points', '3']) == 0
+    written = tmp_path / 'figures'
+    assert sorted(p.stem for p in written.glob('*.svg')) == sorted(EXPECTED)
+    assert (written / 'fig06_load_viscous.svg').read_text().lstrip().startswith('<?xml')
+    assert (written / 'series.csv').is_file()
 
 
 def test_csv_has_every_figure_and_the_plotted_units(rows):

@@ -113,11 +113,15 @@ def render(data, path, dpi=DPI):
         if data.panel_titles:
             ax.set_title(data.panel_titles[index], fontsize=9, loc='left')
         _secondary_axes(ax, data)
-        # Two columns fit above the curves' common dip at the patch (θ ≈ 0).
+        if data.legend_columns > 1:
+            # A wide legend goes on top, in head room added above the curves.
+            low, high = ax.get_ylim()
+            ax.set_ylim(low, high + 0.22 * (high - low))
         ax.legend(fontsize=7.5, framealpha=0.85, ncols=data.legend_columns,
                   loc='best' if data.legend_columns == 1 else 'upper center')
-    if data.x_unit == 'mph':
-        axes[0].set_xlim(0.0, max(float(s.x.max()) for s in data.series))
+    if data.x_unit in ('mph', 'rad'):   # sweeps and angles end where the data ends
+        axes[0].set_xlim(min(float(s.x.min()) for s in data.series),
+                         max(float(s.x.max()) for s in data.series))
     axes[-1].set_xlabel(data.x_label, fontsize=9)
     number = f'Fig. {data.number}' if data.number <= 15 else f'Fig. {data.number} (extra)'
     fig.suptitle(f'{number}: {data.title}', fontsize=11, fontweight='bold')

@@ -31,6 +31,8 @@ WAVE_PRESSURE_PSI = 24.0
 # has none (Eq. 56): the curves jump at 0 mph. A curve's 0 mph point is the rolling limit,
 # solved at this angular speed; the state at rest is a separate one-point series.
 ROLLING_LIMIT_RAD_S = 1e-6
+# Where the aft half of a pressure profile stops: the left-hand limit at θ = 0 [rad].
+AFT_OF_CENTER_RAD = 1e-12
 DEFAULT_POINTS = 61               # speed samples over 0-120 mph (every 2 mph)
 MIN_POINTS = 3
 
@@ -220,7 +222,11 @@ def _pressure_profile_figure(key, number, tires, loss, points):
         for v_mph in PROFILE_SPEEDS_MPH:
             omega = float(omega_rad_s(tire, v_mph))
             sol = solve(tire, omega, H, p_psi * PSI_Pa, loss=loss)
-            theta = np.linspace(-float(sol.theta_aft), float(sol.theta_fwd), max(points, 2))
+            # Each side ends at its own limit at θ = 0, so the structural law's jump there (its
+            # loss term changes sign with the motion, Eq. 63) is drawn vertical, not sloped.
+            n_side = max(int(points), 2)
+            theta = np.concatenate([np.linspace(-float(sol.theta_aft), -AFT_OF_CENTER_RAD, n_side),
+                                    np.linspace(0.0, float(sol.theta_fwd), n_side)])
             p_Pa, x_m = profiles.contact_pressure(tire, omega, H, p_psi * PSI_Pa, theta,
                                                   loss=loss)
             x_in = np.concatenate([x_m[:1], x_m, x_m[-1:]]) / INCH_m
