@@ -20,7 +20,12 @@ import time
 import numpy as np
 
 from tire_shell_ros.model import Flag, solve, STRUCTURAL, VISCOUS
-from tire_shell_ros.table.grid import GridPart, node_deflections, uniform_axis
+from tire_shell_ros.table.grid import (
+    fill_empty_no_contact,
+    GridPart,
+    node_deflections,
+    uniform_axis,
+)
 from tire_shell_ros.table.lookup import STORED_FIELDS, TableError, TireTable
 
 FORMAT_NAME = 'tire_shell_ros.lookup_table'
@@ -55,17 +60,21 @@ class GridSpec:
         Nodes of the one-sided patch segment (structural law).
     n_contact : int
         Nodes of the two-sided patch segment.
+    onset_map : str
+        Coordinate above an onset: ``sqrt`` (t = sqrt(H - H_c), scaled), ``root3``, ``root4``
+        (more nodes close to the onset).
 
     """
 
     speed_max_mps: float = 200.0 * KMH
-    n_omega: int = 41
+    n_omega: int = 81
     pressure_min_Pa: float = 100e3
     pressure_max_Pa: float = 350e3
-    n_pressure: int = 6
+    n_pressure: int = 12
     theta0_max: float = 0.5
     n_side: int = 12
-    n_contact: int = 24
+    n_contact: int = 48
+    onset_map: str = 'sqrt'
 
     def validate(self):
         """Raise TableError for a grid that cannot be built."""
@@ -77,6 +86,7 @@ class GridSpec:
             (self.n_pressure >= 2, 'n_pressure must be >= 2'),
             (0.0 < self.theta0_max <= 1.2, 'theta0_max must be in (0, 1.2] rad'),
             (self.n_side >= 2 and self.n_contact >= 2, 'n_side and n_contact must be >= 2'),
+            (self.onset_map in ('sqrt', 'root3', 'root4'), 'onset_map must be sqrt|root3|root4'),
         ]
         for ok, message in checks:
             if not ok:
@@ -159,30 +169,6 @@ def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
     return boundaries, lower, upper
 
 
-def _fill_empty_no_contact(values, flags, n_free):
-    """
-    Give nodes with contact at every H (onset <= 0) genuine no-contact rows.
-
-    Their no-contact segment is empty, but a query in a neighbouring cell's no-contact range
-    still interpolates from them: fill their rows with the first contact row's values, the
-    patch fields (those that are exactly 0 at every solved no-contact node: load, edges, ...)
-    set to 0, and NO_CONTACT added to the flags.
-    """
-    no_contact = (flags & int(Flag.NO_CONTACT)) != 0
-    free_rows = no_contact[:, :, :n_free]
-    genuine = free_rows.all(axis=-1)
-    empty = ~genuine
-    if not empty.any() or not genuine.any():
-        return
-    samples = values[:, :, :n_free][genuine]
-    patch = np.all(samples == 0.0, axis=(0,))
-    patch = np.all(patch, axis=0) if patch.ndim > 1 else patch
-    first = values[:, :, n_free][empty]
-    filled = np.where(patch, 0.0, first)
-    values[:, :, :n_free][empty] = filled[:, None, :]
-    flags[:, :, :n_free][empty] = (flags[:, :, n_free][empty] | int(Flag.NO_CONTACT))[:, None]
-
-
 def _build_part(tire, loss, omega_nodes, omega_eval, pressure_nodes, spec, h_max, solve_fn,
                 n_side):
     o = omega_eval[:, None]
@@ -190,12 +176,12 @@ def _build_part(tire, loss, omega_nodes, omega_eval, pressure_nodes, spec, h_max
     o, p = np.broadcast_arrays(o, p)
     boundaries, lower, upper = _onsets(tire, o, p, loss, h_max, solve_fn)
     nodes = (2, n_side, spec.n_contact)
-    maps = ('linear', 'sqrt', 'sqrt')
+    maps = ('linear', spec.onset_map, spec.onset_map)
     H = node_deflections(boundaries[..., :3], lower, upper, nodes, maps)
     sol = solve_fn(tire, o[..., None], H, p[..., None], loss=loss)
     values = np.stack([np.asarray(getattr(sol, f), dtype=float) for f in STORED_FIELDS], axis=-1)
     flags = np.asarray(sol.flags, dtype=np.int64)
-    _fill_empty_no_contact(values, flags, nodes[0])
+    fill_empty_no_contact(values, flags, nodes[0])
     part = GridPart(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags)
     return part, int(H.size)
 

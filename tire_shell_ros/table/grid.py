@@ -24,10 +24,12 @@ import numpy as np
 
 from tire_shell_ros.model.flags import Flag
 
-SEGMENT_MAPS = ('linear', 'sqrt')
+# Segment coordinate maps: t = ((H - origin)/(hi - origin))**(1/power).
+SEGMENT_MAPS = {'linear': 1, 'sqrt': 2, 'root3': 3, 'root4': 4}
 _OUT = int(Flag.OUT_OF_TABLE)
 _INVALID = int(Flag.INPUT_INVALID)
 _REVERSED = int(Flag.REVERSED_ROTATION)
+_NO_CONTACT = int(Flag.NO_CONTACT)
 # Points per chunk of a batch lookup: the (chunk, fields) temporaries stay in cache.
 CHUNK = 16384
 
@@ -59,22 +61,47 @@ def node_deflections(anchor, lower, upper, segment_nodes, segment_maps):
     for k, (count, kind) in enumerate(zip(segment_nodes, segment_maps)):
         lo, hi = lower[..., k:k + 1], upper[..., k:k + 1]
         tau = np.linspace(0.0, 1.0, int(count))
-        if kind == 'linear':
+        power = SEGMENT_MAPS[kind]
+        if power == 1:
             columns.append(lo + (hi - lo) * tau)
             continue
         origin = np.minimum(anchor[..., k:k + 1], lo)
-        t0, span = _sqrt_start(origin, lo, hi)
+        t0, span = _root_start(origin, lo, hi, power)
         t = t0 + (1.0 - t0) * tau
-        columns.append(np.clip(origin + span * t * t, lo, hi))
+        columns.append(np.clip(origin + span * t**power, lo, hi))
     return np.concatenate(columns, axis=-1)
 
 
-def _sqrt_start(origin, lo, hi):
-    """T of the segment's first node in t = sqrt((H - origin)/(hi - origin)), and hi - origin."""
+def _root_start(origin, lo, hi, power):
+    """Return t0 = t(lo) with t = ((H - origin)/(hi - origin))**(1/power), and hi - origin."""
     span = hi - origin
     with np.errstate(divide='ignore', invalid='ignore'):
-        t0 = np.where(span > 0.0, np.sqrt(np.maximum(lo - origin, 0.0) / span), 0.0)
+        t0 = np.where(span > 0.0, (np.maximum(lo - origin, 0.0) / span)**(1.0 / power), 0.0)
     return t0, span
+
+
+def fill_empty_no_contact(values, flags, n_free):
+    """
+    Give nodes with contact at every H (onset <= 0) genuine no-contact rows.
+
+    Their no-contact segment is empty, but a query in a neighbouring cell's no-contact range
+    still interpolates from them: fill their rows with the first contact row's values, the
+    patch fields (those that are exactly 0 at every solved no-contact node: load, edges, ...)
+    set to 0, and NO_CONTACT added to the flags.
+    """
+    no_contact = (flags & _NO_CONTACT) != 0
+    free_rows = no_contact[:, :, :n_free]
+    genuine = free_rows.all(axis=-1)
+    empty = ~genuine
+    if not empty.any() or not genuine.any():
+        return
+    samples = values[:, :, :n_free][genuine]
+    patch = np.all(samples == 0.0, axis=(0,))
+    patch = np.all(patch, axis=0) if patch.ndim > 1 else patch
+    first = values[:, :, n_free][empty]
+    filled = np.where(patch, 0.0, first)
+    values[:, :, :n_free][empty] = filled[:, None, :]
+    flags[:, :, :n_free][empty] = (flags[:, :, n_free][empty] | _NO_CONTACT)[:, None]
 
 
 class GridPart:
@@ -128,7 +155,10 @@ class GridPart:
         self.offsets = offsets
         self.offsets_list = offsets.tolist()
         self.nodes_arr = np.asarray(self.segment_nodes, dtype=np.int64)
-        self.sqrt_arr = np.asarray([m == 'sqrt' for m in self.segment_maps])
+        powers = np.asarray([SEGMENT_MAPS[m] for m in self.segment_maps], dtype=float)
+        self.sqrt_arr = powers > 1.0          # anchored at the (unclamped) onset
+        self.inv_power = 1.0 / powers
+        self.inv_power_list = self.inv_power.tolist()
         # dB/dΩ at the nodes, second order everywhere (exact for the Ω² of the onset).
         if n_o >= 3 and self.o_step > 0:
             self.boundary_slopes = np.gradient(self.boundaries, self.o_step, axis=0,
@@ -147,7 +177,7 @@ class GridPart:
             np.clip(self.flat_bounds, self.h_min, self.h_max), axis=1)
         lo, hi = ordered[:, :-1], ordered[:, 1:]
         origin = np.where(self.sqrt_arr, np.minimum(self.flat_bounds[:, :-1], lo), lo)
-        t0, _span = _sqrt_start(origin, lo, hi)
+        t0, _span = _root_start(origin, lo, hi, 1.0 / self.inv_power)
         t0 = np.where(self.sqrt_arr, np.minimum(t0, 1.0), 0.0)
         self.node_t0 = np.ascontiguousarray(t0)
         with np.errstate(divide='ignore'):
@@ -203,7 +233,7 @@ class GridPart:
         span = hi - origin
         with np.errstate(divide='ignore', invalid='ignore'):
             r = np.clip(np.where(span > 0.0, (deflection - origin) / span, 0.0), 0.0, 1.0)
-        t = np.where(is_sqrt, np.sqrt(r), r)
+        t = r**self.inv_power[seg]
         count = self.nodes_arr[seg]
         last = count - 2
         steps = (count - 1).astype(float)
@@ -258,7 +288,17 @@ class GridPart:
         rows = []
         for base, frac in zip(bases, fracs):
             a = v[base]
-            a += frac[:, None] * (v[base + 1] - a)
+            b = v[base + 1]
+            below = np.nonzero(frac < 0.0)[0]
+            if below.size:
+                # Below a node's first row (its onset is under H = 0): quadratic extrapolation
+                # through its first three rows; the edges grow like t² there, not like t.
+                k = base[below]
+                f = frac[below][:, None]
+                f0, f1, f2 = v[k], v[k + 1], v[k + 2]
+                a[below] = f0 + f * (f1 - f0) + 0.5 * f * (f - 1.0) * (f2 - 2.0 * f1 + f0)
+                b[below] = a[below]
+            a += frac[:, None] * (b - a)
             rows.append(a)
         lo, hi = rows[0], rows[2]
         fp2 = fp[:, None]
@@ -306,10 +346,10 @@ class GridPart:
                 hi = bk
                 break
             prev = bk
-        if self.segment_maps[seg] == 'sqrt':
+        if self.segment_maps[seg] != 'linear':
             span = hi - origin
             r = (deflection - origin) / span if span > 0.0 else 0.0
-            t = math.sqrt(0.0 if r < 0.0 else (1.0 if r > 1.0 else r))
+            t = (0.0 if r < 0.0 else (1.0 if r > 1.0 else r))**self.inv_power_list[seg]
         else:
             span = hi - lo
             r = (deflection - lo) / span if span > 0.0 else 0.0
@@ -334,6 +374,12 @@ class GridPart:
         weights = np.array([w00 * (1.0 - f00), w00 * f00, w01 * (1.0 - f01), w01 * f01,
                             w10 * (1.0 - f10), w10 * f10, w11 * (1.0 - f11), w11 * f11])
         rows = self.flat_values[index]
+        for c, f in enumerate(fracs):
+            if f < 0.0:  # below the node's first row: quadratic extrapolation (see interpolate)
+                f0, f1, f2 = self.flat_values[index[2 * c]:index[2 * c] + 3]
+                rows = rows.copy() if rows.base is not None else rows
+                rows[2 * c] = f0 + f * (f1 - f0) + 0.5 * f * (f - 1.0) * (f2 - 2.0 * f1 + f0)
+                rows[2 * c + 1] = rows[2 * c]
         cell = self.cell_flags
         flags = (int(cell[index[0]]) | int(cell[index[2]]) | int(cell[index[4]])
                  | int(cell[index[6]]))
