@@ -252,3 +252,32 @@ def test_committed_figures_cover_every_figure(source_root):
     with open(docs / 'series.csv', newline='') as stream:
         figures = {row[0] for row in csv.reader(stream)} - {'figure'}
     assert figures == set(EXPECTED)
+
+
+def test_committed_figures_match_the_model(source_root, tires):
+    """
+    The committed CSV is the current model's: spot loads, drags and wave numbers.
+
+    A model or tire-file change that moves these fails here: regenerate with
+    ``tire-shell figures -o docs/figures`` and commit the result.
+    """
+    path = pathlib.Path(source_root) / 'docs' / 'figures' / 'series.csv'
+    if not path.exists():
+        pytest.skip('docs/figures not generated in this tree')
+    committed = {}
+    with open(path, newline='') as stream:
+        for row in csv.DictReader(stream):
+            committed[(row['figure'], row['series'], float(row['x']))] = float(row['y'])
+    hint = 'docs/figures is stale: run tire-shell figures -o docs/figures'
+    for name, tire in tires.items():
+        for mph in (0.0, 60.0, 120.0):
+            omega = _omega(tire, mph)
+            visc = solve(tire, omega, _H(tire), 40.0 * PSI_Pa)
+            assert committed[('fig06_load_viscous', f'{name} 40 psi', mph)] == pytest.approx(
+                float(visc.load_N) / LBF_N, rel=1e-8), hint
+            assert committed[('fig10_waves_viscous', f'{name} b_A', mph)] == pytest.approx(
+                float(visc.wavenumber_aft), rel=1e-8), hint
+            if mph > 0.0:
+                struct = solve(tire, omega, _H(tire), 24.0 * PSI_Pa, loss='structural')
+                assert committed[('fig13_drag_structural', f'{name} 24 psi', mph)] == (
+                    pytest.approx(float(struct.drag_N) / LBF_N, rel=1e-8)), hint
