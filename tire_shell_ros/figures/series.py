@@ -158,7 +158,7 @@ def _past(sol):
 
 
 def _critical(tires):
-    """Critical speed per tire name [mph]: it depends on KA only (Eq. 38 with CWA = 0)."""
+    """Critical speed per tire name [mph]: the tire's alone, not the load's (Eq. 38, CWA = 0)."""
     return {t.name: float(solve(t, 0.0, deflection_m(t)).critical_speed_mps) / MPH_mps
             for t in tires}
 
