@@ -25,6 +25,13 @@ NOT_COPIED = ('.git', '.venv', 'build', 'install', 'log', 'out', '*.egg-info', '
               '.pytest_cache', '.hypothesis', '.ruff_cache')
 
 
+def _not_copied(folder, names):
+    """Leave out VCS data, build products and any virtual environment (TIRE_SHELL_VENV)."""
+    skipped = set(shutil.ignore_patterns(*NOT_COPIED)(folder, names))
+    return skipped | {name for name in names
+                      if (pathlib.Path(folder) / name / 'pyvenv.cfg').is_file()}
+
+
 def _colcon_env(tmp_path):
     env = dict(os.environ)
     # The outer run's markers and paths must not leak into the workspace's environment.
@@ -49,8 +56,7 @@ def workspace(source_root, tmp_path_factory):
     colcon = pathlib.Path(sys.executable).parent / 'colcon'
     assert colcon.is_file(), f'colcon is not installed next to {sys.executable}'
     ws = tmp_path_factory.mktemp('colcon_ws')
-    shutil.copytree(source_root, ws / 'src' / PACKAGE, symlinks=True,
-                    ignore=shutil.ignore_patterns(*NOT_COPIED))
+    shutil.copytree(source_root, ws / 'src' / PACKAGE, symlinks=True, ignore=_not_copied)
     env = _colcon_env(ws)
     result, log = _run([str(colcon), 'build', '--event-handlers', 'console_cohesion+'], ws, env)
     assert result.returncode == 0, f'colcon build failed:\n{log}'
