@@ -26,7 +26,7 @@ from tire_shell_ros.table.grid import (
     node_deflections,
     uniform_axis,
 )
-from tire_shell_ros.table.lookup import STORED_FIELDS, TableError, TireTable
+from tire_shell_ros.table.lookup import PRESSURE_SCALED, STORED_FIELDS, TableError, TireTable
 
 FORMAT_NAME = 'tire_shell_ros.lookup_table'
 FORMAT_VERSION = 1
@@ -73,7 +73,7 @@ class GridSpec:
     n_pressure: int = 12
     theta0_max: float = 0.5
     n_side: int = 12
-    n_contact: int = 48
+    n_contact: int = 96
     onset_map: str = 'sqrt'
 
     def validate(self):
@@ -96,8 +96,14 @@ class GridSpec:
         return dataclasses.asdict(self)
 
 
-def _onset_raw(tire, omega, pressure, loss):
-    """Forward contact onset H_c [m], not clamped to H >= 0 (negative: contact at any H)."""
+def _onset_raw(tire, omega, pressure, loss, side=+1):
+    """
+    Contact onset H [m] of one side, not clamped to H >= 0 (negative: contact at any H).
+
+    Pθ(0±) is linear in cos θ0 (Eq. 22 with Eq. 24 at θ = 0); the model's closed form is for
+    the forward side, whose structural loss term g·KA·|z̄| adds to Pθ(0+). On the aft side it
+    subtracts, which is the same formula with the loss coefficient negated.
+    """
     try:
         from tire_shell_ros.model.groups import dimensionless_groups
         from tire_shell_ros.model.solve import contact_onset_cos_theta0, loss_coefficient
@@ -105,7 +111,7 @@ def _onset_raw(tire, omega, pressure, loss):
         from tire_shell_ros.model import contact_onset_deflection
         return contact_onset_deflection(tire, omega, pressure, loss=loss)
     groups = dimensionless_groups(tire, omega, pressure)
-    coeff = loss_coefficient(tire, loss, omega, groups['CWA'])
+    coeff = side * loss_coefficient(tire, loss, omega, groups['CWA'])
     c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeff, loss)
     return tire.outer_radius_m * (1.0 - c_on)
 
@@ -148,20 +154,25 @@ def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
         above = np.where(wrong, b_hi, above)
         raw = np.where(wrong, b_hi, raw)
     # Aft onset: the first H where the aft edge is > 0 (viscous: at H_c already).
-    sol = solve_fn(tire, omega, above, pressure, loss=loss)
-    aft_closed = (np.asarray(sol.theta_aft) == 0.0) & _has_contact(sol)
-    aft_raw = raw.copy()
-    aft_above, aft_below = above.copy(), above.copy()
-    if aft_closed.any():
-        def aft_open(h):
-            s = solve_fn(tire, omega, h, pressure, loss=loss)
-            return ~(np.asarray(s.theta_aft) == 0.0)
-        top_open = aft_open(np.full(above.shape, h_max))
+    aft_raw = np.maximum(_onset_raw(tire, omega, pressure, loss, side=-1), raw)
+    aft_on = np.clip(aft_raw, 0.0, h_max)
+    aft_above = np.minimum(np.maximum(np.where(aft_raw > raw, aft_on + guard, above), above),
+                           h_max)
+    aft_below = np.where(aft_raw > raw, np.maximum(aft_on - guard, above), aft_above)
+
+    def aft_open(h):
+        s = solve_fn(tire, omega, h, pressure, loss=loss)
+        return ~(np.asarray(s.theta_aft) == 0.0)
+
+    wrong = ~aft_open(aft_above) & (aft_raw < h_max)
+    wrong |= aft_open(aft_below) & (aft_raw > raw + guard)
+    if wrong.any():
         b_lo, b_hi = _bisect(aft_open, above, np.full(above.shape, h_max), BISECT_STEPS)
-        take = aft_closed & top_open
-        aft_raw = np.where(take, b_hi, np.where(aft_closed, h_max, aft_raw))
-        aft_above = np.where(take, b_hi, np.where(aft_closed, h_max, aft_above))
-        aft_below = np.where(take, b_lo, np.where(aft_closed, h_max, aft_below))
+        top_open = aft_open(np.full(above.shape, h_max))
+        fixed = np.where(top_open, b_hi, h_max)
+        aft_raw = np.where(wrong, fixed, aft_raw)
+        aft_above = np.where(wrong, fixed, aft_above)
+        aft_below = np.where(wrong, np.where(top_open, b_lo, h_max), aft_below)
     full_max = np.full(raw.shape, h_max)
     boundaries = np.stack([np.zeros(raw.shape), raw, aft_raw, full_max], axis=-1)
     lower = np.stack([np.zeros(raw.shape), above, aft_above], axis=-1)
@@ -180,6 +191,8 @@ def _build_part(tire, loss, omega_nodes, omega_eval, pressure_nodes, spec, h_max
     H = node_deflections(boundaries[..., :3], lower, upper, nodes, maps)
     sol = solve_fn(tire, o[..., None], H, p[..., None], loss=loss)
     values = np.stack([np.asarray(getattr(sol, f), dtype=float) for f in STORED_FIELDS], axis=-1)
+    scaled = [STORED_FIELDS.index(f) for f in PRESSURE_SCALED]
+    values[..., scaled] /= p[..., None, None]
     flags = np.asarray(sol.flags, dtype=np.int64)
     fill_empty_no_contact(values, flags, nodes[0])
     part = GridPart(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags)
@@ -248,6 +261,7 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
         'tire': tire.as_dict(),
         'loss_law': loss_law,
         'fields': list(STORED_FIELDS),
+        'pressure_scaled_fields': list(PRESSURE_SCALED),
         'exact_fields': ['omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'theta0'],
         'units': {f: FIELD_UNITS.get(f, '') for f in STORED_FIELDS + ('flags',)},
         'flag_bits': {f.name: int(f.value) for f in Flag if f.value},

@@ -16,6 +16,9 @@ from tire_shell_ros.table.grid import CHUNK
 # Fields computed exactly from the (clamped) inputs instead of interpolated.
 EXACT_FIELDS = ('omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'theta0')
 STORED_FIELDS = tuple(f for f in SOLUTION_FIELDS if f not in EXACT_FIELDS and f != 'flags')
+# Stored divided by the node's p0 and multiplied back by the query's: Eq. 53 makes load and
+# moment p0 times a function of the patch, so the quotient is much smoother across p0.
+PRESSURE_SCALED = ('load_N', 'drag_N', 'moment_Nm')
 # The first boundary above the no-contact segment: the forward contact onset.
 ONSET_BOUNDARY = 1
 
@@ -59,6 +62,10 @@ class TireTable:
         self.deflection_range = (self.rolling.h_min, self.rolling.h_max)
         self.pressure_range = (self.rolling.p_min, self.rolling.p_max)
         self._load_index = self.fields.index('load_N')
+        self._scaled = np.array([f in header.get('pressure_scaled_fields', ())
+                                 for f in self.fields])
+        self._scaled_index = np.nonzero(self._scaled)[0]
+        self._scaled_list = self._scaled_index.tolist()
         self._nan_row = np.full(len(self.fields), np.nan)
 
     @classmethod
@@ -133,6 +140,8 @@ class TireTable:
         part, omega, deflection, pressure, flags = self._clamp_scalar(
             omega, deflection, pressure)
         row, cell_flags = part.point(omega, deflection, pressure)
+        for k in self._scaled_list:
+            row[k] *= pressure
         out = dict(zip(self.fields, row))
         out['omega_rad_s'] = np.float64(omega)
         out['speed_mps'] = np.float64(omega * self.a0)
@@ -192,6 +201,8 @@ class TireTable:
             for start in range(0, m, CHUNK):
                 sl = slice(start, min(start + CHUNK, m))
                 values, fl = part.interpolate(*part.locate(o_[sl], h_[sl], p_[sl]))
+                if self._scaled_list:
+                    values[:, self._scaled_index] *= p_[sl][:, None]
                 if index is None:
                     out[sl] = values
                     cell[sl] = fl

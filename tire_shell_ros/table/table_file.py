@@ -128,6 +128,9 @@ def _read_members(path):
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             return {name: npz[name] for name in npz.files}
     except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        if 'allow_pickle' in str(exc):
+            raise TableError(f'{path}: holds a pickled object array; refused (a table never '
+                             'contains pickles)') from None
         raise TableError(f'{path}: truncated or damaged table file ({exc})') from None
 
 
