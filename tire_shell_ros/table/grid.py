@@ -282,9 +282,15 @@ class GridPart:
         b_hi = h00 * fb[k01] + h10 * fs[k01] + h01 * fb[k11] + h11 * fs[k11]
         return b_lo + fp[:, None] * (b_hi - b_lo)
 
-    def interpolate(self, bases, fracs, fo, fp):
-        """Interpolate all fields at located points: (N, n_fields) values, cell flags."""
-        v = self.flat_values
+    def interpolate(self, bases, fracs, fo, fp, column=None):
+        """Interpolate all fields (or one ``column``) at located points: (N, F) values, flags."""
+        if column is None:
+            v = self.flat_values
+        else:
+            cache = self.__dict__.setdefault('_columns', {})
+            if column not in cache:
+                cache[column] = np.ascontiguousarray(self.flat_values[:, column:column + 1])
+            v = cache[column]
         rows = []
         for base, frac in zip(bases, fracs):
             a = v[base]

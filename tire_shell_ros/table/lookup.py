@@ -263,8 +263,18 @@ class TireTable:
         return [(self.rolling, None)]
 
     def _load_at(self, oc, hc, pc):
-        values, _cell = self._interpolate(oc, hc, pc)
-        return values[:, self._load_index]
+        """Interpolated load [N] only (the inverse's inner loop)."""
+        out = np.empty(oc.size)
+        k = self._load_index
+        for part, index in self._split_rest(oc):
+            o_, h_, p_ = (oc, hc, pc) if index is None else (oc[index], hc[index], pc[index])
+            values, _ = part.interpolate(*part.locate(o_, h_, p_), column=k)
+            values = values[:, 0] * p_ if self._scaled[k] else values[:, 0]
+            if index is None:
+                out[:] = values
+            else:
+                out[index] = values
+        return out
 
     def deflection_for_load(self, load_N, omega_rad_s, pressure_Pa=None, *, return_flags=False,
                             iterations=48):

@@ -1,0 +1,82 @@
+"""
+Benchmark the lookup table against scipy's RegularGridInterpolator on the same arrays.
+
+Prints: default table build time; one-point lookup latency; batch lookups per second (10^6
+points), each next to RegularGridInterpolator (linear, all fields at once) built once on the
+same node arrays and called in the same run, and the ratio. Goals (issue 4): build < 2 s,
+one point < 10 µs, batch > 5e6 points/s.
+
+    .venv/bin/python bench/bench_table.py [--tire NAME] [--points N]
+"""
+
+import argparse
+import time
+import timeit
+
+import numpy as np
+from scipy.interpolate import RegularGridInterpolator
+
+from tire_shell_ros.table import build_table, GridSpec
+from tire_shell_ros.tire_file import load_tire
+
+
+def best_of(fn, repeat, number):
+    return min(timeit.repeat(fn, repeat=repeat, number=number)) / number
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--tire', default='bias_ply_7.50x14')
+    parser.add_argument('--points', type=int, default=1_000_000)
+    args = parser.parse_args()
+    tire = load_tire(args.tire)
+
+    builds = []
+    for _ in range(3):
+        start = time.perf_counter()
+        table = build_table(tire, 'viscous', GridSpec())
+        builds.append(time.perf_counter() - start)
+    build_s = min(builds)
+    part = table.rolling
+    print(f'table: {table.describe()}')
+    print(f'nodes: {table.header["node_count"]}, values {part.values.nbytes / 1e6:.1f} MB')
+
+    # The baseline: RegularGridInterpolator over the same node array, axes (Ω, p0, row),
+    # all fields in one call, built once (its constructor is not timed per call).
+    rows = np.arange(part.rows, dtype=float)
+    start = time.perf_counter()
+    rgi = RegularGridInterpolator((part.omega_nodes, part.pressure_nodes, rows), part.values,
+                                  method='linear', bounds_error=False, fill_value=None)
+    rgi_build_s = time.perf_counter() - start
+    print(f'build: table {build_s:.3f} s (goal < 2 s; best of 3: '
+          f'{", ".join(f"{b:.3f}" for b in builds)}); RegularGridInterpolator constructor on '
+          f'the finished arrays {rgi_build_s * 1e3:.2f} ms')
+
+    rng = np.random.default_rng(0)
+    n = args.points
+    omega = rng.uniform(*table.omega_range, n)
+    H = rng.uniform(*table.deflection_range, n)
+    p = rng.uniform(*table.pressure_range, n)
+    contact0 = part.offsets[2]
+    row = rng.uniform(contact0, part.rows - 1, n)
+    xi = np.stack([omega, p, row], axis=-1)
+
+    o1, h1, p1 = 82.0, 0.0236, 165474.18
+    one = best_of(lambda: table.lookup(o1, h1, p1), repeat=5, number=20000)
+    xi1 = xi[:1]
+    one_rgi = best_of(lambda: rgi(xi1), repeat=5, number=2000)
+    print(f'one point: table {one * 1e6:.2f} µs (goal < 10 µs), RegularGridInterpolator '
+          f'{one_rgi * 1e6:.2f} µs, ratio {one_rgi / one:.1f}x')
+
+    batch = best_of(lambda: table.lookup(omega, H, p), repeat=3, number=1)
+    batch_rgi = best_of(lambda: rgi(xi), repeat=3, number=1)
+    print(f'batch of {n}: table {n / batch / 1e6:.2f} M points/s ({batch:.3f} s, goal > 5 M/s),'
+          f' RegularGridInterpolator {n / batch_rgi / 1e6:.2f} M points/s ({batch_rgi:.3f} s),'
+          f' ratio {batch_rgi / batch:.1f}x')
+    inv = best_of(lambda: table.deflection_for_load(2000.0, 82.0, 165474.18), repeat=3,
+                  number=20)
+    print(f'inverse (deflection for load), one point: {inv * 1e6:.0f} µs')
+
+
+if __name__ == '__main__':
+    main()
