@@ -16,7 +16,7 @@ import timeit
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
-from tire_shell_ros.table import build_table, GridSpec
+from tire_shell_ros.table import build_table, GridSpec, kernels
 from tire_shell_ros.tire_file import load_tire
 
 
@@ -39,6 +39,7 @@ def main():
     build_s = min(builds)
     part = table.rolling
     print(f'table: {table.describe()}')
+    print(f'compiled loop (numba): {kernels.available()}')
     print(f'nodes: {table.header["node_count"]}, values {part.values.nbytes / 1e6:.1f} MB')
 
     # The baseline: RegularGridInterpolator over the same node array, axes (Ω, p0, row),

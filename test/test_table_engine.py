@@ -189,3 +189,27 @@ def test_table_object_round_trips_through_a_file(small_table, tmp_path):
     b = again.lookup(np.array([12.0, 99.0]), np.array([0.01, 0.03]), 2e5)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_compiled_loop_numpy_path_and_python_loop_agree(small_table):
+    from tire_shell_ros.table import kernels
+    part = small_table.rolling
+    rng = np.random.default_rng(5)
+    n = 400
+    o = rng.uniform(*small_table.omega_range, n)
+    H = rng.uniform(*small_table.deflection_range, n)
+    p = rng.uniform(*small_table.pressure_range, n)
+    scaled = small_table._scaled
+    plain = np.empty((n, part.n_fields))
+    plain_flags = np.empty(n, dtype=np.int64)
+    kernels.run(part, scaled, o, H, p, plain, plain_flags, kernel=kernels._lookup_loop)
+    numpy_values, numpy_flags = part.interpolate(*part.locate(o, H, p))
+    numpy_values[:, scaled] *= p[:, None]
+    np.testing.assert_allclose(plain, numpy_values, rtol=1e-11, atol=1e-12)
+    np.testing.assert_array_equal(plain_flags, numpy_flags)
+    if kernels.available():
+        compiled = np.empty_like(plain)
+        compiled_flags = np.empty_like(plain_flags)
+        kernels.run(part, scaled, o, H, p, compiled, compiled_flags)
+        np.testing.assert_allclose(compiled, plain, rtol=1e-12, atol=1e-13)
+        np.testing.assert_array_equal(compiled_flags, plain_flags)

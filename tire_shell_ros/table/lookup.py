@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from tire_shell_ros.model import Flag, SOLUTION_FIELDS
+from tire_shell_ros.table import kernels
 from tire_shell_ros.table.grid import CHUNK
 
 # Fields computed exactly from the (clamped) inputs instead of interpolated.
@@ -139,9 +140,16 @@ class TireTable:
             return self._invalid_scalar(omega, deflection, pressure)
         part, omega, deflection, pressure, flags = self._clamp_scalar(
             omega, deflection, pressure)
-        row, cell_flags = part.point(omega, deflection, pressure)
-        for k in self._scaled_list:
-            row[k] *= pressure
+        if kernels.KERNEL is not None:
+            row = np.empty((1, len(self.fields)))
+            cell = np.empty(1, dtype=np.int64)
+            kernels.run(part, self._scaled, np.array((omega,)), np.array((deflection,)),
+                        np.array((pressure,)), row, cell)
+            row, cell_flags = row[0], int(cell[0])
+        else:
+            row, cell_flags = part.point(omega, deflection, pressure)
+            for k in self._scaled_list:
+                row[k] *= pressure
         out = dict(zip(self.fields, row))
         out['omega_rad_s'] = np.float64(omega)
         out['speed_mps'] = np.float64(omega * self.a0)
@@ -198,6 +206,16 @@ class TireTable:
         for part, index in parts:
             o_, h_, p_ = (oc, hc, pc) if index is None else (oc[index], hc[index], pc[index])
             m = o_.size
+            if kernels.KERNEL is not None:
+                if index is None:
+                    kernels.run(part, self._scaled, o_, h_, p_, out, cell)
+                else:
+                    sub_out = np.empty((m, len(self.fields)))
+                    sub_cell = np.empty(m, dtype=np.int64)
+                    kernels.run(part, self._scaled, o_, h_, p_, sub_out, sub_cell)
+                    out[index] = sub_out
+                    cell[index] = sub_cell
+                continue
             for start in range(0, m, CHUNK):
                 sl = slice(start, min(start + CHUNK, m))
                 values, fl = part.interpolate(*part.locate(o_[sl], h_[sl], p_[sl]))
@@ -264,6 +282,8 @@ class TireTable:
 
     def _load_at(self, oc, hc, pc):
         """Interpolated load [N] only (the inverse's inner loop)."""
+        if kernels.KERNEL is not None:
+            return self._interpolate(oc, hc, pc)[0][:, self._load_index]
         out = np.empty(oc.size)
         k = self._load_index
         for part, index in self._split_rest(oc):
