@@ -1,5 +1,8 @@
-"""Model core speed: full vectorized solutions per second for 10^5 random points, against two
-scalar baselines measured in the same run (this machine is shared: read the ratios).
+"""
+Model core speed: vectorized solutions per second against scalar baselines.
+
+Full solutions for 10^5 random points, against two scalar baselines measured in the same run
+(this machine is shared: read the ratios).
 
 - scalar reference: the tests' plain brentq implementation (edges, load, drag only), per point;
 - scalar path: ``solve`` called with one point at a time.

@@ -1,5 +1,8 @@
-"""A plain scalar implementation of the patch edges (Eq. 22 with Eqs. 24-27), one point at a
-time with math and scipy's brentq, written independently of the vectorized solver to check it.
+"""
+Scalar reference for the patch edges (Eq. 22 with Eqs. 24-27).
+
+One point at a time with math and scipy's brentq, written independently of the vectorized
+solver to check it.
 """
 
 import math

@@ -1,5 +1,9 @@
-"""Property tests of the model core on random valid inputs, the scalar reference, the free
-region's derivatives, the inverse and calibration round trips."""
+"""
+Property tests of the model core.
+
+Random valid inputs, the scalar reference, the free region's derivatives, the inverse and
+calibration round trips.
+"""
 
 import math
 
@@ -8,8 +12,7 @@ import numpy as np
 import pytest
 
 from scalar_reference import edges as scalar_edges, load_and_drag as scalar_load_and_drag
-from tire_shell_ros.model import deflection_for_load, Flag, solve
-from tire_shell_ros.model import contact_patch, free_wave
+from tire_shell_ros.model import contact_patch, deflection_for_load, Flag, free_wave, solve
 from tire_shell_ros.model.calibrate import KA_from_patch_length, loss_from_drag
 from tire_shell_ros.model.groups import deflection_from_theta0
 from tire_shell_ros.tire_file import load_tire
@@ -120,7 +123,8 @@ def test_calibration_round_trip_KA(KA):
     assert KA_from_patch_length(BIAS, H, length) == pytest.approx(KA, abs=1e-6)
 
 
-@pytest.mark.parametrize('loss,attr', [('viscous', 'viscous_c_bar'), ('structural', 'structural_g')])
+@pytest.mark.parametrize('loss,attr', [('viscous', 'viscous_c_bar'),
+                                       ('structural', 'structural_g')])
 def test_calibration_round_trip_loss(loss, attr):
     H = float(deflection_from_theta0(BELTED, 0.375))
     drag = float(solve(BELTED, 70.0, H, loss=loss).drag_N)

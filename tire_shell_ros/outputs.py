@@ -1,4 +1,5 @@
-"""The output fields every consumer shares: node, offline ``process``, monitor and plots.
+"""
+The output fields every consumer shares: node, offline ``process``, monitor and plots.
 
 ``STATE_FIELDS`` is the order of ``tire_state`` (std_msgs/Float64MultiArray, one labeled
 dimension per field); ``PATCH_FIELDS`` the order of ``patch_edges``. Adding a field at the end is

@@ -1,4 +1,5 @@
-"""Where the package's installed files are: config, launch, sample bags, table cache.
+"""
+Where the package's installed files are: config, launch, sample bags, table cache.
 
 Works in a colcon install (ament index), a plain venv (``<prefix>/share``) and a source tree.
 """
@@ -38,7 +39,8 @@ def tires_dir():
 
 
 def cache_dir():
-    """Return the lookup-table cache directory, creating it.
+    """
+    Return the lookup-table cache directory, creating it.
 
     ``$TIRE_SHELL_CACHE`` wins, then ``$XDG_CACHE_HOME/tire_shell_ros``, then
     ``~/.cache/tire_shell_ros``.

@@ -1,4 +1,5 @@
-"""Read and write tire YAML files (SI units) and turn them into ``model.Tire``.
+"""
+Read and write tire YAML files (SI units) and turn them into ``model.Tire``.
 
 A tire file names every constant with its unit in the key; a missing field, a non-number, a
 value out of its physical range or an unknown key gets a ``TireFileError`` naming the file and
@@ -10,8 +11,8 @@ import pathlib
 
 import yaml
 
-from tire_shell_ros.model.tire import Tire
 from tire_shell_ros import paths
+from tire_shell_ros.model.tire import Tire
 
 # YAML path -> (Tire attribute, lower bound, upper bound, inclusive lower?)
 FIELDS = {

@@ -1,5 +1,7 @@
-"""Vectorized CDR for the tire outputs: geometry_msgs/WrenchStamped and
-std_msgs/Float64MultiArray with a fixed labeled layout.
+"""
+Vectorized CDR for the tire outputs.
+
+geometry_msgs/WrenchStamped and std_msgs/Float64MultiArray with a fixed labeled layout.
 
 Every message of one output topic has the same size (the frame id and the layout are fixed per
 topic), so a batch is one template repeated and numbers written into fixed byte offsets: no
@@ -47,7 +49,8 @@ def wrench_stamped_layout(frame_id):
 
 
 def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz):
-    """Serialize WrenchStamped messages.
+    """
+    Serialize WrenchStamped messages.
 
     Parameters
     ----------
@@ -61,6 +64,7 @@ def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz):
     Returns
     -------
     list of bytes
+
     """
     template, stamp_at, values_at = wrench_stamped_layout(frame_id)
     stamps = np.asarray(stamps_ns, dtype=np.int64)

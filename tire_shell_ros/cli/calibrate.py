@@ -2,8 +2,7 @@
 
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model import LOSS_LAWS
-from tire_shell_ros.model.calibrate import (
-    CalibrationError, KA_from_patch_length, loss_from_drag)
+from tire_shell_ros.model.calibrate import CalibrationError, KA_from_patch_length, loss_from_drag
 from tire_shell_ros.tire_file import load_tire, save_tire, TireFileError
 
 
@@ -22,7 +21,7 @@ def add_arguments(parser):
     parser.add_argument('--drag-deflection', type=float, metavar='M',
                         help='deflection of the drag measurement [m] (default --deflection)')
     parser.add_argument('--pressure', type=float, metavar='PA',
-                        help='inflation pressure [Pa] (default: the base tire\'s)')
+                        help="inflation pressure [Pa] (default: the base tire's)")
     parser.add_argument('--loss', choices=LOSS_LAWS, default='viscous',
                         help='loss law whose coefficient --drag fits')
     parser.add_argument('--name', help='name of the new tire (default: the output file stem)')

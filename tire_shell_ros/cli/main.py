@@ -1,4 +1,5 @@
-"""``tire-shell``: one command, one sub-module per verb (argument parsing only).
+"""
+``tire-shell``: one command, one sub-module per verb (argument parsing only).
 
 Each verb module defines ``add_arguments(parser)`` and ``run(args) -> int``. Verbs are imported
 only when chosen, so ``tire-shell solve`` never pays for matplotlib or mcap.

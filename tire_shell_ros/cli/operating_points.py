@@ -1,4 +1,5 @@
-"""Parsing of the operating-point options shared by ``solve`` and ``lookup``.
+"""
+Parsing of the operating-point options shared by ``solve`` and ``lookup``.
 
 Vector inputs are comma separated; scalars broadcast against them.
 """

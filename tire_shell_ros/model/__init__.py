@@ -3,12 +3,17 @@
 from tire_shell_ros.model.contact_patch import LOSS_LAWS, STRUCTURAL, VISCOUS
 from tire_shell_ros.model.flags import Flag, flag_names
 from tire_shell_ros.model.solve import (
-    contact_onset_deflection, FIELD_UNITS, Solution, SOLUTION_FIELDS, solve)
+    contact_onset_deflection,
+    FIELD_UNITS,
+    Solution,
+    SOLUTION_FIELDS,
+    solve,
+)
 from tire_shell_ros.model.tire import Tire
 
 __all__ = [
     'contact_onset_deflection', 'FIELD_UNITS', 'Flag', 'flag_names', 'LOSS_LAWS', 'Solution',
-    'SOLUTION_FIELDS', 'solve', 'STRUCTURAL', 'Tire', 'VISCOUS',
+    'SOLUTION_FIELDS', 'solve', 'STRUCTURAL', 'Tire', 'VISCOUS', 'deflection_for_load',
 ]
 
 from tire_shell_ros.model.inverse import deflection_for_load  # noqa: E402

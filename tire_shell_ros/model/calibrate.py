@@ -1,4 +1,5 @@
-"""Calibration for a user's own tire, as section IV describes.
+"""
+Calibration for a user's own tire, as section IV describes.
 
 - KA from a static contact patch length measured at a known deflection: at rest Eq. 22 is
   Eq. 23, and Pθ = 0 at the measured edge gives KA in closed form.
@@ -19,7 +20,8 @@ class CalibrationError(ValueError):
 
 
 def KA_from_patch_length(tire, deflection_m, patch_length_m):
-    """Foundation modulus KA that gives a static patch of ``patch_length_m`` at ``deflection_m``.
+    """
+    Foundation modulus KA that gives a static patch of ``patch_length_m`` at ``deflection_m``.
 
     Parameters
     ----------
@@ -34,6 +36,7 @@ def KA_from_patch_length(tire, deflection_m, patch_length_m):
     -------
     float
         KA (dimensionless, Eq. 18).
+
     """
     theta0 = float(theta0_from_deflection(tire, deflection_m))
     if not (deflection_m > 0 and patch_length_m > 0 and np.isfinite(theta0)):
@@ -58,12 +61,14 @@ def KA_from_patch_length(tire, deflection_m, patch_length_m):
 
 
 def loss_from_drag(tire, drag_N, omega_rad_s, deflection_m, pressure_Pa=None, loss='viscous'):
-    """Loss coefficient that reproduces a measured drag at one operating point.
+    """
+    Loss coefficient that reproduces a measured drag at one operating point.
 
     Returns
     -------
     float
         c̄ (viscous, Eq. 16) or g (structural, Eq. 56).
+
     """
     attr = 'viscous_c_bar' if loss == contact_patch.VISCOUS else 'structural_g'
     if not (drag_N > 0 and omega_rad_s > 0):

@@ -1,5 +1,7 @@
-"""The contact patch: the shell lying on the plane (Eq. 24) and the pressure that holds it
-there (Eq. 22). Edges are the first zeros of Pθ going out from θ = 0 on each side.
+"""
+The contact patch: the shell on the plane (Eq. 24) and the pressure holding it (Eq. 22).
+
+Edges are the first zeros of Pθ going out from θ = 0 on each side.
 
 Angles are measured from the point under the axle, positive forward (θ > 0, Fig. 4). Each side
 is handled as a function of the magnitude u = |θ| with ``side`` = +1 (forward) or -1 (aft):
@@ -18,7 +20,8 @@ SCAN_POINTS = 40
 
 
 def plane_shape(theta, cos_theta0):
-    """Shell deflection on the plane and its derivatives, Eqs. 24-27 (plus the 3rd and 5th).
+    """
+    Shell deflection on the plane and its derivatives, Eqs. 24-27 (plus the 3rd and 5th).
 
     Parameters
     ----------
@@ -31,6 +34,7 @@ def plane_shape(theta, cos_theta0):
     -------
     tuple of ndarray
         z̄, z̄', z̄'', z̄''', z̄'''', z̄''''' (dimensionless, per radian^k).
+
     """
     sec = 1.0 / np.cos(theta)
     tan = np.tan(theta)
@@ -46,12 +50,13 @@ def plane_shape(theta, cos_theta0):
 
 
 def static_offset(WA, KA, PA):
-    """The constant WA·(1 + PA/(1 + KA)) of Eq. 22 (centrifugal load on the inflated shell)."""
+    """Return WA·(1 + PA/(1 + KA)) of Eq. 22, the centrifugal load on the inflated shell."""
     return WA * (1.0 + PA / (1.0 + KA))
 
 
 def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivative=False):
-    """Pθ on one side of the patch, Eq. 22 solved for the right-hand side with Eq. 24 imposed.
+    """
+    Pθ on one side of the patch, Eq. 22 solved for the right-hand side with Eq. 24 imposed.
 
     Parameters
     ----------
@@ -72,6 +77,7 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
     -------
     ndarray or tuple of ndarray
         Pθ (dimensionless; times E·h·α²/a it is a pressure), and dPθ/du when asked.
+
     """
     if derivative:
         z0, z1, z2, z3, z4, z5 = plane_shape(u, cos_theta0)
@@ -101,7 +107,8 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
 
 
 def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
-    """First zero of Pθ going out from θ = 0 on one side (Section IV).
+    """
+    First zero of Pθ going out from θ = 0 on one side (Section IV).
 
     A coarse scan brackets the first sign change, then safeguarded Newton (bisection when a
     step leaves the bracket) converges to ~1e-13 rad.
@@ -113,6 +120,7 @@ def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
         before ``U_MAX``.
     found : ndarray of bool
         False where the scan found no sign change.
+
     """
     shape = np.broadcast(cos_theta0, WA, KA, offset, loss_coeff).shape
     args = [np.broadcast_to(np.asarray(a, dtype=float), shape).ravel()
@@ -172,7 +180,8 @@ def _newton_in_bracket(lo, hi, side, args, loss, tol=1e-13, max_iter=80):
 
 def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, iterations=40,
                       tol=1e-11):
-    """Maximum of Pθ over 0 <= u <= edge on one side.
+    """
+    Maximum of Pθ over 0 <= u <= edge on one side.
 
     Pθ is unimodal on each side (the loss term is the only odd part), so the peak is where
     dPθ/du changes sign from + to -; where dPθ/du(0+) <= 0 the peak is at u = 0. Searching the

@@ -1,4 +1,5 @@
-"""Validity flags carried with every operating point (a bit mask, one int per point).
+"""
+Validity flags carried with every operating point (a bit mask, one int per point).
 
 The math never raises in the middle of a vector: an invalid point becomes NaN plus a flag.
 ``flag_names`` turns a mask into the strings the CLI and diagnostics print.

@@ -1,13 +1,16 @@
-"""The free shell fore and aft of the patch (section V): decay d, wave numbers b_F, b_A
-(Eqs. 38-40), the standing-wave critical speed, the constants of Eq. 46, the deflection shape
-(Eqs. 41b, 44) and the shear mismatch at the patch edges (Eqs. 49-52).
+"""
+The free shell fore and aft of the patch (section V).
+
+Decay d, wave numbers b_F, b_A (Eqs. 38-40), the standing-wave critical speed, the constants
+of Eq. 46, the deflection shape (Eqs. 41b, 44) and the edge shear mismatch (Eqs. 49-52).
 """
 
 import numpy as np
 
 
 def decay_squared(WA, KA, CWA, max_iter=60):
-    """The positive real root d² of Eq. 38, for every point.
+    """
+    Return the positive real root d² of Eq. 38, for every point.
 
     Eq. 38 in y = d² is f(y) = -4y³ - 2(2+WA)y² + B·y + (CWA/4)² with
     B = 1 + KA - WA - (2+WA)²/4. f(0) >= 0 and f is concave for y > 0, so there is exactly one
@@ -18,6 +21,7 @@ def decay_squared(WA, KA, CWA, max_iter=60):
     -------
     ndarray
         d² >= 0 (0 only when CWA = 0 and B <= 0: undamped waves past the critical speed).
+
     """
     WA, KA, CWA = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (WA, KA, CWA)))
     B = 1.0 + KA - WA - 0.25 * (2.0 + WA) ** 2
@@ -40,7 +44,8 @@ def decay_squared(WA, KA, CWA, max_iter=60):
 
 
 def wave_numbers_squared(WA, KA, CWA):
-    """d², b_F², b_A² from Eqs. 38-40, with the signs Eq. 39 gives.
+    """
+    d², b_F², b_A² from Eqs. 38-40, with the signs Eq. 39 gives.
 
     Eq. 39 with -d gives b_F and with +d gives b_A (Eq. 40). CWA/(4d) is computed as
     sqrt(C/d²), whose limit sqrt(-B) at CWA -> 0 past the critical speed keeps the undamped
@@ -58,19 +63,22 @@ def wave_numbers_squared(WA, KA, CWA):
 
 
 def wave_numbers(WA, KA, CWA):
-    """Decay d and wave numbers b_F, b_A from Eqs. 38-40 (see ``wave_numbers_squared``).
+    """
+    Decay d and wave numbers b_F, b_A from Eqs. 38-40 (see ``wave_numbers_squared``).
 
     Returns
     -------
     d, b_F, b_A : ndarray
         Per radian; b = 0 on an overdamped side (b² < 0, no oscillation).
+
     """
     y, b_fwd_sq, b_aft_sq = wave_numbers_squared(WA, KA, CWA)
     return np.sqrt(y), np.sqrt(np.maximum(b_fwd_sq, 0.0)), np.sqrt(np.maximum(b_aft_sq, 0.0))
 
 
 def critical_WA(KA):
-    """WA at which the undamped positive root of Eq. 38 vanishes: (2+WA)²/4 = 1+KA-WA.
+    """
+    WA at which the undamped positive root of Eq. 38 vanishes: (2+WA)²/4 = 1+KA-WA.
 
     Solving WA² + 8·WA - 4·KA = 0 for its positive root.
     """
@@ -78,7 +86,8 @@ def critical_WA(KA):
 
 
 def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
-    """The viscous-equivalent CWA of the structural law in the free region (Eq. 64).
+    """
+    Return the viscous-equivalent CWA of the structural law in the free region (Eq. 64).
 
     Eq. 64 writes the structural loss as a viscous one with c = g·KA·|z̄/z̄'|. For a free wave
     z̄ ∝ exp(qθ) the ratio |z̄/z̄'| is 1/|q| with q = ∓d + i·b of that side, so CWA solves
@@ -89,6 +98,7 @@ def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
     -------
     ndarray
         CWA_eq (0 where g·KA is 0, i.e. at rest).
+
     """
     WA, KA, gKA = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (WA, KA, gKA)))
     shape = WA.shape
@@ -140,7 +150,8 @@ def particular_solution(WA, KA, PA):
 
 
 def edge_constants(edge, cos_theta0, d, b, z_p):
-    """Constants of Eq. 46 for one side: (C, D) forward (46a-b) or (-A', B') aft (46c-d).
+    """
+    Constants of Eq. 46 for one side: (C, D) forward (46a-b) or (-A', B') aft (46c-d).
 
     The free solution e^{-d·s}(S·sin b·s + K·cos b·s) (s measured outward from the edge) matches
     the patch's deflection (Eq. 24) and outward slope (Eq. 25) at the edge, Eq. 45. Returns
@@ -154,12 +165,13 @@ def edge_constants(edge, cos_theta0, d, b, z_p):
 
 
 def free_shape(s, d, b, S, K, z_p):
-    """Free-region deflection z at distance s >= 0 [rad] outward from an edge, Eqs. 41b/44 + z_p."""
+    """Return the free deflection z at s >= 0 [rad] outward from an edge, Eqs. 41b/44 + z_p."""
     return np.exp(-d * s) * (S * np.sin(b * s) + K * np.cos(b * s)) + z_p
 
 
 def free_third_derivative_at_edge(d, b, S, K):
-    """z''' at the edge (s = 0) of e^{-d·s}(S·sin b·s + K·cos b·s), Eqs. 50-51 at θ1 = 0.
+    """
+    Z''' at the edge (s = 0) of e^{-d·s}(S·sin b·s + K·cos b·s), Eqs. 50-51 at θ1 = 0.
 
     With q = -d + i·b the function is Re[(K - iS)·e^{qs}], so z'''(0) = K·Re q³ + S·Im q³ =
     K(3db² - d³) + S(3d²b - b³). (Eq. 50 as printed has 2db² where this derivation, and Eq.

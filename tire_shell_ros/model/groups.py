@@ -4,7 +4,8 @@ import numpy as np
 
 
 def dimensionless_groups(tire, omega_rad_s, pressure_Pa):
-    """Return Ω̄, WA, CWA, PA for a tire at wheel speeds and inflation pressures.
+    """
+    Return Ω̄, WA, CWA, PA for a tire at wheel speeds and inflation pressures.
 
     Parameters
     ----------
@@ -20,6 +21,7 @@ def dimensionless_groups(tire, omega_rad_s, pressure_Pa):
     dict
         ``Omega`` (Ω̄ = Ω·a/c1, Eq. 14), ``WA`` (Ω̄²/α²), ``CWA`` (c̄·Ω̄/α², viscous law),
         ``PA`` (PO/α² with PO = a·p0/(E·h), Eqs. 16 and 18), all arrays.
+
     """
     omega = np.asarray(omega_rad_s, dtype=float)
     p0 = np.asarray(pressure_Pa, dtype=float)

@@ -1,5 +1,8 @@
-"""The inverse the report mentions for "steady state load conditions": the deflection that
-carries a given vertical load at a given speed and pressure.
+"""
+The deflection that carries a given load, for "steady state load conditions".
+
+The inverse the report mentions at its end: deflection for a vertical load at a given speed
+and pressure.
 
 Load (Eq. 53) grows monotonically with deflection above the contact onset, so a bracketed
 Illinois (modified regula falsi) iteration converges in a few solves, vectorized over points.
@@ -16,14 +19,25 @@ INVERSE_MAX_THETA0 = 0.9
 
 def deflection_for_load(tire, load_N, omega_rad_s, pressure_Pa=None, *, loss='viscous',
                         include_shear=False, tol_N=1e-7, max_iter=60):
-    """Deflection H [m] that carries ``load_N`` at (Ω, p0); NaN where no deflection does.
+    """
+    Return the deflection H [m] that carries ``load_N`` at (Ω, p0); NaN where none does.
 
     Parameters
     ----------
+    tire : Tire
+        Shell constants.
     load_N : array_like
         Vertical load [N], >= 0.
     omega_rad_s, pressure_Pa : array_like
         Operating point (see ``solve``).
+    loss : {'viscous', 'structural'}
+        Loss law.
+    include_shear : bool
+        Count the edge shear mismatch in the load (see ``solve``).
+    tol_N : float
+        Stop when the load is within this of the target [N].
+    max_iter : int
+        Iteration limit of the Illinois search.
 
     Returns
     -------
@@ -31,6 +45,7 @@ def deflection_for_load(tire, load_N, omega_rad_s, pressure_Pa=None, *, loss='vi
         Deflection [m]. NaN for NaN/negative loads, loads beyond the search range, or loads
         below what the shell already carries at zero deflection (at speed the spinning shell
         can touch the plane with no deflection at all).
+
     """
     if pressure_Pa is None:
         pressure_Pa = tire.inflation_pressure_Pa

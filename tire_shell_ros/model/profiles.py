@@ -1,5 +1,8 @@
-"""Distributions along the tire at one operating point: contact pressure over the patch and the
-radial deflection shape all around it (patch, Eq. 24; free regions, Eqs. 41b and 44).
+"""
+Distributions along the tire at one operating point.
+
+Contact pressure over the patch and the radial deflection shape all around it (patch, Eq. 24;
+free regions, Eqs. 41b and 44).
 
 For plots and figures; the hot path (``solve``) only needs the edges and the peak.
 """
@@ -21,12 +24,19 @@ def _point_terms(tire, omega_rad_s, deflection_m, pressure_Pa, loss):
 
 
 def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='viscous'):
-    """Contact pressure p(θ) = p0 + Pθ·E·h·α²/a [Pa] at angles θ (NaN outside the patch).
+    """
+    Return the contact pressure p(θ) = p0 + Pθ·E·h·α²/a [Pa] (NaN outside the patch).
 
     Parameters
     ----------
+    tire : Tire
+        Shell constants.
+    omega_rad_s, deflection_m, pressure_Pa : float
+        One operating point (see ``solve``).
     theta : array_like
         Angles from the axle's vertical, positive forward [rad].
+    loss : {'viscous', 'structural'}
+        Loss law.
 
     Returns
     -------
@@ -34,6 +44,7 @@ def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='
         Contact pressure; NaN where θ lies outside [-θ_A, θ_F].
     x_m : ndarray
         Ground position of each θ, +x forward [m].
+
     """
     theta = np.asarray(theta, dtype=float)
     sol = solve(tire, omega_rad_s, deflection_m, pressure_Pa, loss=loss)
@@ -49,7 +60,8 @@ def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='
 
 
 def radial_deflection(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='viscous'):
-    """Dimensionless radial deflection z(θ) all around the patch, for drawing standing waves.
+    """
+    Dimensionless radial deflection z(θ) all around the patch, for drawing standing waves.
 
     Inside the patch the shell lies on the plane (z̄, Eq. 24); forward of θ_F it is Eq. 41b and
     aft of -θ_A Eq. 44, each plus z_p (Eq. 30), with the constants of Eq. 46. Multiply by a for

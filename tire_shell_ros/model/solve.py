@@ -1,4 +1,5 @@
-"""Solve the rolling shell at arrays of operating points: every quantity the report defines.
+"""
+Solve the rolling shell at arrays of operating points: every quantity the report defines.
 
 Inputs broadcast against each other; each output is an array of the broadcast shape. Invalid
 inputs give NaN outputs and ``Flag.INPUT_INVALID``; nothing raises in the middle of a vector.
@@ -37,7 +38,8 @@ FIELD_UNITS = {
 
 @dataclasses.dataclass
 class Solution:
-    """Every output at every operating point (arrays of one shape). Units in ``FIELD_UNITS``.
+    """
+    Every output at every operating point (arrays of one shape). Units in ``FIELD_UNITS``.
 
     ``theta_fwd``/``theta_aft`` are magnitudes [rad]; ``x_fwd_m`` > 0 is ahead of the axle and
     ``x_aft_m`` < 0 behind it (REP 103: x forward). ``drag_N`` > 0 resists forward rolling.
@@ -90,7 +92,8 @@ def loss_coefficient(tire, loss, omega_rad_s, CWA):
 
 
 def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
-    """cos θ0 at which the patch appears on the forward side: Pθ(0+) = 0 (Eq. 22, Eq. 24).
+    """
+    Cos θ0 at which the patch appears on the forward side: Pθ(0+) = 0 (Eq. 22, Eq. 24).
 
     At θ = 0, z̄ = cos θ0 - 1, z̄'' = cos θ0, z̄'''' = 5 cos θ0 and z̄' = 0, so Pθ(0+) is linear
     in cos θ0. Contact needs cos θ0 below the returned value (>= 1: contact at any deflection).
@@ -101,7 +104,7 @@ def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
 
 
 def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
-    """Smallest deflection H [m] with a contact patch at (Ω, p0); 0 where any deflection has one."""
+    """Return the smallest deflection H [m] with a patch at (Ω, p0); 0: any deflection has one."""
     groups = dimensionless_groups(tire, np.abs(omega_rad_s), pressure_Pa)
     coeff = loss_coefficient(tire, loss, np.abs(omega_rad_s), groups['CWA'])
     c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeff, loss)
@@ -110,7 +113,8 @@ def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
 
 def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
           include_shear=False):
-    """Solve the report's model at operating points.
+    """
+    Solve the report's model at operating points.
 
     Parameters
     ----------
@@ -131,6 +135,7 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
     Returns
     -------
     Solution
+
     """
     if pressure_Pa is None:
         pressure_Pa = tire.inflation_pressure_Pa
@@ -149,7 +154,6 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
     flags |= np.where(~invalid & (omega_in < 0.0), int(Flag.REVERSED_ROTATION), 0)
     # Solve the invalid points at a harmless stand-in and blank them at the end.
     omega = np.where(invalid, 0.0, np.abs(omega_in))
-    H = np.where(invalid, 0.0, H_in)
     p0 = np.where(invalid, 0.0, p_in)
     theta0 = np.where(invalid, 0.0, theta0_in)
     cos0 = np.cos(theta0)

@@ -1,5 +1,7 @@
-"""A tire's constants in SI, and the derived shell quantities of Eqs. 12-18 that do not depend
-on the operating point.
+"""
+A tire's constants in SI and the derived shell quantities of Eqs. 12-18.
+
+These do not depend on the operating point.
 
 Only plain numbers live here; reading YAML is ``tire_shell_ros.tire_file``'s job.
 """
@@ -10,7 +12,8 @@ import math
 
 @dataclasses.dataclass(frozen=True)
 class Tire:
-    """Elastically supported cylindrical shell standing in for a tire (section VI, Eq. 53 list).
+    """
+    Elastically supported cylindrical shell standing in for a tire (section VI, Eq. 53 list).
 
     Attributes
     ----------
@@ -45,6 +48,7 @@ class Tire:
         Speeds above this are invalid input (NaN + INPUT_INVALID), not extrapolated physics.
     max_pressure_Pa : float
         Inflation pressures above this are invalid input.
+
     """
 
     name: str
