@@ -82,7 +82,7 @@ class Solution:
 
 
 def loss_coefficient(tire, loss, omega_rad_s, CWA):
-    """The loss term's coefficient in Eq. 22 (viscous CWA) or Eq. 63 (structural g·KA)."""
+    """Return the loss coefficient of Eq. 22 (viscous CWA) or Eq. 63 (structural g·KA)."""
     if loss == contact_patch.VISCOUS:
         return CWA
     if loss == contact_patch.STRUCTURAL:
