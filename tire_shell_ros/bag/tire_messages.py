@@ -162,3 +162,40 @@ def decode_wrench_stamped(datas, where='messages'):
     nsec = rows[:, stamp_at + 4:stamp_at + 8].copy().view('<u4').ravel().astype(np.int64)
     values = rows[:, values_at:values_at + 48].copy().view('<f8').reshape(-1, 6)
     return sec * 1_000_000_000 + nsec, values[:, :3], values[:, 3:]
+
+
+def encode_diagnostic_array(stamp_ns, statuses, frame_id=''):
+    """
+    Serialize one diagnostic_msgs/DiagnosticArray.
+
+    Parameters
+    ----------
+    stamp_ns : int
+        Header stamp [ns].
+    statuses : sequence of tuple
+        ``(level, name, message, hardware_id, [(key, value), ...])``; level 0 OK, 1 WARN,
+        2 ERROR, 3 STALE.
+    frame_id : str
+        Header frame id.
+
+    Returns
+    -------
+    bytes
+
+    """
+    buffer = bytearray(CDR_LE)
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    buffer.extend(struct.pack('<iI', sec, nsec))
+    _cdr_string(buffer, frame_id)
+    _pad(buffer, 4)
+    buffer.extend(struct.pack('<I', len(statuses)))
+    for level, name, message, hardware_id, values in statuses:
+        buffer.extend(struct.pack('<B', int(level)))
+        for text in (name, message, hardware_id):
+            _cdr_string(buffer, text)
+        _pad(buffer, 4)
+        buffer.extend(struct.pack('<I', len(values)))
+        for key, value in values:
+            _cdr_string(buffer, str(key))
+            _cdr_string(buffer, str(value))
+    return bytes(buffer)

@@ -1,0 +1,287 @@
+"""
+Offline processing: the node's outputs computed from a recorded bag, without DDS.
+
+Every ``<ns>/wheel_speed`` topic (std_msgs/Float64, rad/s) with a sibling ``<ns>/deflection``
+(std_msgs/Float64, m) is one wheel; an optional ``<ns>/inflation_pressure`` (Pa) overrides the
+default pressure from its first message on. Each wheel is processed in one vectorized pass: the
+inputs in effect at every wheel-speed message (the node's ``on_input`` mode), one table lookup
+for all of them, one template-based CDR encoding per output topic, one batch write.
+
+The rules are the node's (``tire_shell_ros.node``), so the results equal a replay through it:
+
+- an output per wheel-speed message, stamped (header and log time) with that message's log time,
+  which is what the node's clock reads when a replay drives ``/clock``;
+- no output before the first deflection, nor for an invalid input (NaN/Inf, negative
+  deflection or pressure): the table's INPUT_INVALID;
+- a deflection or pressure older than ``stale_timeout_s`` is used, flagged STALE_INPUT;
+- inputs outside the table are clamped and flagged OUT_OF_TABLE (never extrapolated);
+- ``/diagnostics`` once a second per wheel, summarizing the flags seen in that second.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+
+from tire_shell_ros.bag.cdr import decode_float64
+from tire_shell_ros.bag.errors import BagError
+from tire_shell_ros.bag.reader import BagReader
+from tire_shell_ros.bag.tire_messages import (
+    encode_diagnostic_array,
+    encode_multiarray,
+    encode_wrench_stamped,
+)
+from tire_shell_ros.bag.writer import BagWriter
+from tire_shell_ros.model.flags import Flag, flag_names
+from tire_shell_ros.outputs import PATCH_FIELDS, STATE_FIELDS
+
+FLOAT64 = 'std_msgs/msg/Float64'
+WRENCH = 'geometry_msgs/msg/WrenchStamped'
+MULTIARRAY = 'std_msgs/msg/Float64MultiArray'
+DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
+INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
+SECOND_NS = 1_000_000_000
+
+# Flags that make a diagnostic WARN / ERROR rather than OK.
+WARN_FLAGS = (Flag.OUT_OF_TABLE | Flag.STALE_INPUT | Flag.NEAR_CRITICAL_SPEED
+              | Flag.PAST_CRITICAL_SPEED | Flag.WEAK_WAVE_DECAY | Flag.REVERSED_ROTATION
+              | Flag.OVERDAMPED_WAVE)
+ERROR_FLAGS = Flag.INPUT_INVALID | Flag.EDGE_NOT_FOUND | Flag.SHELL_UNSTABLE
+
+
+@dataclasses.dataclass
+class ProcessOptions:
+    """What a node on the replay would have been configured with (its parameter names)."""
+
+    inflation_pressure: float = float('nan')   # [Pa]; NaN: the tire's default
+    stale_timeout: float = 0.5                 # [s]
+    frame_id: str = ''                          # '' : '<wheel>_wheel' (e.g. fl_wheel)
+    compression: str = 'zstd'
+    diagnostics: bool = True
+
+
+def wheel_namespaces(topics, wanted=None):
+    """Namespaces with both ``<ns>/wheel_speed`` and ``<ns>/deflection`` as Float64 topics."""
+    names = {}
+    for topic, info in topics.items():
+        ns, _, leaf = topic.rpartition('/')
+        if leaf in INPUT_NAMES and info.msg_type == FLOAT64:
+            names.setdefault(ns, set()).add(leaf)
+    found = sorted(ns for ns, leaves in names.items() if {'wheel_speed', 'deflection'} <= leaves)
+    if wanted:
+        wanted = {'/' + w.strip('/') if w.strip('/') else '' for w in wanted}
+        found = [ns for ns in found if ns in wanted or ns + '/wheel_speed' in wanted]
+    return found
+
+
+def _latest(times_ns, event_ns):
+    """Index of the last sample at or before each event (-1 before the first)."""
+    return np.searchsorted(times_ns, event_ns, side='right') - 1
+
+
+def wheel_outputs(table, speed, deflection, pressure, options):
+    """
+    Compute one wheel's outputs from its input series.
+
+    Parameters
+    ----------
+    table : TireTable
+        The lookup table.
+    speed, deflection : tuple of (int64 array, float array)
+        (log times [ns], values) of wheel speed [rad/s] and deflection [m].
+    pressure : tuple or None
+        Same for inflation pressure [Pa], or None.
+    options : ProcessOptions
+        The node's settings (pressure default, staleness).
+
+    Returns
+    -------
+    dict
+        ``stamps_ns`` of the published outputs and ``fields`` {name: array}, plus ``skipped``
+        (messages that gave no output) per reason.
+
+    """
+    t_speed, omega = speed
+    t_defl, defl = deflection
+    i_defl = _latest(t_defl, t_speed)
+    has_defl = i_defl >= 0
+    H = np.where(has_defl, defl[np.maximum(i_defl, 0)], np.nan)
+    age = np.where(has_defl, t_speed - t_defl[np.maximum(i_defl, 0)], 0)
+    default_p = (options.inflation_pressure if np.isfinite(options.inflation_pressure)
+                 else table.tire.inflation_pressure_Pa)
+    p0 = np.full(t_speed.shape, float(default_p))
+    if pressure is not None and len(pressure[0]):
+        t_p, values = pressure
+        i_p = _latest(t_p, t_speed)
+        use = i_p >= 0
+        p0 = np.where(use, values[np.maximum(i_p, 0)], p0)
+        age = np.maximum(age, np.where(use, t_speed - t_p[np.maximum(i_p, 0)], 0))
+    result = table.lookup(omega, H, p0)
+    flags = np.asarray(result['flags'], dtype=np.int64)
+    stale = age > int(round(options.stale_timeout * SECOND_NS))
+    flags = flags | np.where(stale, int(Flag.STALE_INPUT), 0)
+    invalid = (flags & int(Flag.INPUT_INVALID)) != 0
+    publish = has_defl & ~invalid
+    fields = {name: np.asarray(result[name], dtype=float)[publish] for name in result}
+    fields['flags'] = flags[publish]
+    return {
+        'stamps_ns': t_speed[publish],
+        'fields': fields,
+        'all_flags': flags,
+        'all_stamps_ns': t_speed,
+        'skipped': {'no_deflection_yet': int(np.count_nonzero(~has_defl)),
+                    'invalid_input': int(np.count_nonzero(has_defl & invalid))},
+    }
+
+
+def state_rows(fields):
+    """(n, len(STATE_FIELDS)) rows of tire_state, flags as float."""
+    return np.column_stack([np.asarray(fields[name], dtype=float) for name in STATE_FIELDS])
+
+
+def patch_rows(fields):
+    """(n, len(PATCH_FIELDS)) rows of patch_edges."""
+    return np.column_stack([np.asarray(fields[name], dtype=float) for name in PATCH_FIELDS])
+
+
+def wrench_values(fields):
+    """
+    Force and torque [N, N·m] in the wheel frame (REP 103: x forward, y left, z up).
+
+    force.z = load, force.x = -drag; torque.y = -moment: the rolling moment about the axle
+    resists the forward roll, which is a positive rotation about +y.
+    """
+    n = len(fields['load_N'])
+    force = np.zeros((n, 3))
+    torque = np.zeros((n, 3))
+    force[:, 0] = -fields['drag_N']
+    force[:, 2] = fields['load_N']
+    torque[:, 1] = -fields['moment_Nm']
+    return force, torque
+
+
+def diagnostics_messages(ns, stamps_ns, flags, skipped_stamps_ns):
+    """One DiagnosticArray per second of input per wheel: level and message from the flags."""
+    if len(stamps_ns) == 0 and len(skipped_stamps_ns) == 0:
+        return [], []
+    start = int(min(stamps_ns.min() if len(stamps_ns) else skipped_stamps_ns.min(),
+                    skipped_stamps_ns.min() if len(skipped_stamps_ns) else np.iinfo(np.int64).max))
+    end = int(max(stamps_ns.max() if len(stamps_ns) else start,
+                  skipped_stamps_ns.max() if len(skipped_stamps_ns) else start))
+    times, datas = [], []
+    name = f'tire_shell_node: {ns.strip("/") or "tire"}'
+    for second in range(start, end + 1, SECOND_NS):
+        inside = (stamps_ns >= second) & (stamps_ns < second + SECOND_NS)
+        seen = int(np.bitwise_or.reduce(flags[inside])) if np.any(inside) else 0
+        dropped = int(np.count_nonzero((skipped_stamps_ns >= second)
+                                       & (skipped_stamps_ns < second + SECOND_NS)))
+        if dropped or seen & int(ERROR_FLAGS):
+            level, message = 2, f'{dropped} input(s) gave no output (invalid or missing)'
+        elif seen & int(WARN_FLAGS):
+            level, message = 1, 'estimates flagged: ' + ', '.join(flag_names(seen))
+        else:
+            level, message = 0, 'ok'
+        values = [('outputs', str(int(np.count_nonzero(inside)))), ('dropped', str(dropped)),
+                  ('flags', ','.join(flag_names(seen)) or 'none')]
+        stamp = second + SECOND_NS - 1
+        times.append(stamp)
+        datas.append(encode_diagnostic_array(stamp, [(level, name, message, ns, values)]))
+    return times, datas
+
+
+def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrite=False,
+                progress=None):
+    """
+    Run the model over a recorded bag and write inputs plus outputs to a new bag.
+
+    Parameters
+    ----------
+    in_path, out_path : path-like
+        Input bag (folder or .mcap) and output bag folder (refused if it exists, unless
+        ``overwrite``).
+    table : TireTable
+        The lookup table the node would use.
+    options : ProcessOptions
+        The node's settings.
+    wheels : sequence of str, optional
+        Namespaces (or wheel_speed topics) to process; default every wheel found.
+    overwrite : bool
+        Replace ``out_path`` if it exists.
+    progress : callable, optional
+        Called with one line of text per step.
+
+    Returns
+    -------
+    dict
+        Summary: wheels, messages read and written, seconds, skipped inputs.
+
+    """
+    options = options or ProcessOptions()
+    say = progress or (lambda _text: None)
+    started = time.perf_counter()
+    reader = BagReader(in_path)
+    try:
+        namespaces = wheel_namespaces(reader.topics, wheels)
+        if not namespaces:
+            have = ', '.join(sorted(reader.topics)) or 'none'
+            raise BagError(f'{in_path}: no wheel found: need <ns>/wheel_speed and '
+                           f'<ns>/deflection (std_msgs/Float64); topics: {have}')
+        inputs = [f'{ns}/{leaf}' for ns in namespaces for leaf in INPUT_NAMES
+                  if f'{ns}/{leaf}' in reader.topics]
+        raw = reader.read_topics(inputs)
+        qos = {topic: reader.topics[topic].offered_qos_profiles for topic in inputs}
+    finally:
+        reader.close()
+    count_in = sum(len(raw[t][1]) for t in inputs)
+    say(f'read {count_in} input messages of {len(namespaces)} wheel(s) '
+        f'in {time.perf_counter() - started:.2f} s')
+    summary = {'wheels': namespaces, 'messages_in': count_in, 'messages_out': 0,
+               'skipped': {}}
+    with BagWriter(out_path, compression=options.compression, overwrite=overwrite,
+                   custom_data={'tire_shell_ros.process': f'{in_path}',
+                                'tire': table.tire.name, 'loss_law': table.loss_law}) as writer:
+        for topic in inputs:
+            writer.add_topic(topic, FLOAT64, qos=qos.get(topic) or None)
+            times, datas = raw[topic]
+            writer.write_batch(topic, times, datas)
+        if options.diagnostics:
+            writer.add_topic('/diagnostics', DIAGNOSTICS)
+        diagnostics = []
+        for ns in namespaces:
+            series = {}
+            for leaf in INPUT_NAMES:
+                topic = f'{ns}/{leaf}'
+                if topic in raw:
+                    times, datas = raw[topic]
+                    order = np.argsort(times, kind='stable')
+                    series[leaf] = (np.asarray(times)[order],
+                                    decode_float64([datas[i] for i in order], where=topic))
+            out = wheel_outputs(table, series['wheel_speed'], series['deflection'],
+                                series.get('inflation_pressure'), options)
+            stamps, fields = out['stamps_ns'], out['fields']
+            frame_id = options.frame_id or f'{ns.strip("/").replace("/", "_")}_wheel'
+            force, torque = wrench_values(fields)
+            outputs = {
+                f'{ns}/tire_wrench': (WRENCH, encode_wrench_stamped(stamps, frame_id, force,
+                                                                    torque)),
+                f'{ns}/patch_edges': (MULTIARRAY, encode_multiarray(PATCH_FIELDS,
+                                                                    patch_rows(fields))),
+                f'{ns}/tire_state': (MULTIARRAY, encode_multiarray(STATE_FIELDS,
+                                                                   state_rows(fields))),
+            }
+            for topic, (msg_type, datas) in outputs.items():
+                writer.add_topic(topic, msg_type)
+                writer.write_batch(topic, stamps, datas)
+                summary['messages_out'] += len(datas)
+            summary['skipped'][ns] = out['skipped']
+            if options.diagnostics:
+                all_stamps = out['all_stamps_ns']
+                published = np.isin(all_stamps, stamps)
+                diagnostics.append(diagnostics_messages(ns, stamps, fields['flags'],
+                                                        all_stamps[~published]))
+            say(f'{ns or "/"}: {len(stamps)} outputs, skipped {out["skipped"]}')
+        for times, datas in diagnostics:
+            writer.write_batch('/diagnostics', times, datas)
+            summary['messages_out'] += len(datas)
+    summary['seconds'] = time.perf_counter() - started
+    return summary
