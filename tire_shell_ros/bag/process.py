@@ -148,15 +148,18 @@ def wrench_values(fields):
     """
     Force and torque [N, N·m] in the wheel frame (REP 103: x forward, y left, z up).
 
-    force.z = load, force.x = -drag; torque.y = -moment: the rolling moment about the axle
-    resists the forward roll, which is a positive rotation about +y.
+    As the node (``node.messages``): force.z = load, force.x = -drag, torque.y = -moment (the
+    rolling moment resists the forward roll, a positive rotation about +y); both signs flip for
+    a wheel turning backwards (REVERSED_ROTATION), so drag still opposes the motion.
     """
     n = len(fields['load_N'])
+    sign = np.where((np.asarray(fields['flags'], dtype=np.int64)
+                     & int(Flag.REVERSED_ROTATION)) != 0, -1.0, 1.0)
     force = np.zeros((n, 3))
     torque = np.zeros((n, 3))
-    force[:, 0] = -fields['drag_N']
+    force[:, 0] = -sign * fields['drag_N']
     force[:, 2] = fields['load_N']
-    torque[:, 1] = -fields['moment_Nm']
+    torque[:, 1] = -sign * fields['moment_Nm']
     return force, torque
 
 

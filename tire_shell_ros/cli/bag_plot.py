@@ -1,0 +1,38 @@
+"""``tire-shell plot BAG -o PNG``: load, drag, patch edges and speed against time."""
+
+import pathlib
+
+from tire_shell_ros.cli.errors import CliError
+
+
+def add_arguments(parser):
+    """Add the verb's options."""
+    parser.add_argument('bag', help='bag folder (rosbag2 layout) or .mcap file')
+    parser.add_argument('-o', '--output', required=True, metavar='PNG', help='image to write')
+    parser.add_argument('--title', default=None, help='figure title (default: the bag name)')
+    parser.add_argument('--dpi', type=int, default=110)
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing image')
+
+
+def run(args):
+    """Read the bag and draw it."""
+    from tire_shell_ros.bag import BagError
+    from tire_shell_ros.plots.bag_series import read_bag_series
+    from tire_shell_ros.plots.render_bag import render_bag
+
+    out = pathlib.Path(args.output)
+    if out.exists() and not args.overwrite:
+        raise CliError(f'{out} exists; pass --overwrite to replace it')
+    if not 10 <= args.dpi <= 600:
+        raise CliError('--dpi must be between 10 and 600')
+    try:
+        wheels = read_bag_series(args.bag)
+    except BagError as exc:
+        raise CliError(str(exc))
+    if not wheels:
+        raise CliError(f'{args.bag}: no <ns>/wheel_speed, deflection or tire output topics')
+    out.parent.mkdir(parents=True, exist_ok=True)
+    render_bag(wheels, out, title=args.title or pathlib.Path(args.bag).name, dpi=args.dpi)
+    names = ', '.join(w.namespace for w in wheels)
+    print(f'plot: wrote {out} ({names})')
+    return 0

@@ -1,0 +1,1 @@
+"""Plots of recorded bags (``tire-shell plot``)."""
