@@ -1,0 +1,244 @@
+"""
+tire_shell_node end to end: a real node in a child process, real rclpy here.
+
+One node (namespace /tn) serves the whole module; each test puts it in a known state with good
+inputs first. Outputs are compared with the direct model solve within the table's accuracy
+(load 0.5 %, drag 0.5 % or 0.5 N, edges 1e-3 rad).
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from node_harness import diagnostic_statuses, Peer, start_node, status_level, temp_dir
+import pytest
+from rcl_interfaces.msg import ParameterDescriptor  # noqa: F401 - documents the service types
+from std_msgs.msg import Float64, Float64MultiArray
+
+from tire_shell_ros.model import solve
+from tire_shell_ros.model.flags import Flag
+from tire_shell_ros.outputs import PATCH_FIELDS, STATE_FIELDS
+from tire_shell_ros.tire_file import load_tire
+
+NS = '/tn'
+NODE = f'{NS}/tire_shell_node'
+PRESSURE_PA = 165474.0
+STALE_TIMEOUT_S = 0.5
+
+
+class Wheel:
+    """The test's handles on the node under test: publishers, collected outputs."""
+
+    def __init__(self, peer):
+        self.peer = peer
+        self.speed = peer.publisher(Float64, f'{NS}/wheel_speed')
+        self.deflection = peer.publisher(Float64, f'{NS}/deflection')
+        self.pressure = peer.publisher(Float64, f'{NS}/inflation_pressure')
+        self.wrenches = peer.collect(WrenchStamped, f'{NS}/tire_wrench')
+        self.patches = peer.collect(Float64MultiArray, f'{NS}/patch_edges')
+        self.states = peer.collect(Float64MultiArray, f'{NS}/tire_state')
+        self.diagnostics = peer.collect(DiagnosticArray, '/diagnostics')
+
+    def clear(self):
+        for items in (self.wrenches, self.patches, self.states, self.diagnostics):
+            items.clear()
+
+    def send(self, omega_rad_s, deflection_m, expect_output=True):
+        """Publish a deflection then a wheel speed; wait for the three outputs if expected."""
+        self.clear()
+        self.deflection.publish(Float64(data=float(deflection_m)))
+        # The deflection must be in before the speed triggers the evaluation.
+        self.peer.spin_for(0.05)
+        self.speed.publish(Float64(data=float(omega_rad_s)))
+        if expect_output:
+            assert self.peer.spin_until(
+                lambda: self.wrenches and self.patches and self.states, 15.0), \
+                'no output from the node'
+            return self.wrenches[-1], self.patches[-1], self.states[-1]
+        return None
+
+    def status_matching(self, level, *words, timeout=5.0):
+        """Wait for a /diagnostics status of the node at ``level`` whose message has ``words``."""
+        def found():
+            return [s for s in diagnostic_statuses(self.diagnostics, NODE)
+                    if status_level(s) == level and all(w in s.message for w in words)]
+        self.peer.spin_until(found, timeout)
+        matches = found()
+        assert matches, ('no status at level %d with %s; got %s' % (
+            level, words, [(status_level(s), s.message)
+                           for s in diagnostic_statuses(self.diagnostics, NODE)]))
+        return matches[-1]
+
+
+@pytest.fixture(scope='module')
+def wheel():
+    log_dir = temp_dir()
+    node = start_node(log_dir, namespace=NS, params={
+        'stale_timeout': STALE_TIMEOUT_S, 'frame_id': 'tn_wheel'})
+    peer = Peer()
+    handles = Wheel(peer)
+    try:
+        ready = peer.wait_for_graph(
+            publishers=[handles.speed, handles.deflection, handles.pressure],
+            topics=[f'{NS}/tire_wrench', f'{NS}/tire_state', f'{NS}/patch_edges'], timeout=60.0)
+        assert ready, f'node did not come up:\n{node.output()}'
+        yield handles
+    finally:
+        peer.close()
+        code = node.stop()
+        assert code == 0, f'node exit code {code}:\n{node.output()}'
+
+
+def labels(msg):
+    return [d.label for d in msg.layout.dim]
+
+
+def test_outputs_match_the_direct_solve(wheel):
+    omega, deflection = 40.0, 0.021
+    wrench, patch, state = wheel.send(omega, deflection)
+    sol = solve(load_tire('bias_ply_7.50x14'), omega, deflection, PRESSURE_PA)
+    assert wrench.header.frame_id == 'tn_wheel'
+    assert wrench.wrench.force.z == pytest.approx(float(sol.load_N), rel=5e-3)
+    assert -wrench.wrench.force.x == pytest.approx(float(sol.drag_N), rel=5e-3, abs=0.5)
+    # Forward rolling: the resisting moment is negative about +y (REP 103, y left).
+    assert wrench.wrench.torque.y < 0.0
+    assert -wrench.wrench.torque.y == pytest.approx(float(sol.moment_Nm), rel=5e-3, abs=0.2)
+    assert labels(patch) == list(PATCH_FIELDS)
+    edges = dict(zip(PATCH_FIELDS, patch.data))
+    assert edges['theta_fwd'] == pytest.approx(float(sol.theta_fwd), abs=1e-3)
+    assert edges['theta_aft'] == pytest.approx(float(sol.theta_aft), abs=1e-3)
+    assert edges['x_fwd_m'] > 0.0 > edges['x_aft_m']
+    assert labels(state) == list(STATE_FIELDS)
+    fields = dict(zip(STATE_FIELDS, state.data))
+    assert fields['omega_rad_s'] == pytest.approx(omega)
+    assert fields['deflection_m'] == pytest.approx(deflection)
+    assert fields['pressure_Pa'] == pytest.approx(PRESSURE_PA)
+    assert fields['load_N'] == pytest.approx(wrench.wrench.force.z)
+    assert int(fields['flags']) == 0
+    # The node clock stamps outputs when the input has no stamp.
+    assert wrench.header.stamp.sec > 1_600_000_000
+    status = wheel.status_matching(0)
+    keys = {kv.key: kv.value for kv in status.values}
+    assert keys['tire'] == 'bias_ply_7.50x14' and 'load_N' in keys
+
+
+def test_pressure_topic_replaces_the_parameter(wheel):
+    wheel.pressure.publish(Float64(data=200000.0))
+    wheel.peer.spin_for(0.05)
+    _wrench, _patch, state = wheel.send(30.0, 0.02)
+    fields = dict(zip(STATE_FIELDS, state.data))
+    assert fields['pressure_Pa'] == pytest.approx(200000.0)
+    sol = solve(load_tire('bias_ply_7.50x14'), 30.0, 0.02, 200000.0)
+    assert fields['load_N'] == pytest.approx(float(sol.load_N), rel=5e-3)
+    # Once stale, the parameter is used again and the output says so.
+    wheel.peer.spin_for(STALE_TIMEOUT_S + 0.3)
+    _wrench, _patch, state = wheel.send(30.0, 0.02)
+    fields = dict(zip(STATE_FIELDS, state.data))
+    assert fields['pressure_Pa'] == pytest.approx(PRESSURE_PA)
+    assert int(fields['flags']) & int(Flag.STALE_INPUT)
+    wheel.status_matching(1, 'inflation_pressure', 'stale')
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_non_finite_deflection_gives_error_and_no_output(wheel, bad):
+    wheel.send(30.0, bad, expect_output=False)
+    status = wheel.status_matching(2, 'deflection', 'no output')
+    assert str(bad) in status.message
+    assert not wheel.wrenches and not wheel.states
+    # Good input brings the outputs back.
+    wheel.send(30.0, 0.02)
+
+
+def test_non_finite_speed_gives_error_and_no_output(wheel):
+    wheel.send(math.nan, 0.02, expect_output=False)
+    wheel.status_matching(2, 'wheel_speed', 'nan')
+    wheel.peer.spin_for(0.2)
+    assert not wheel.wrenches
+
+
+def test_negative_deflection_gives_error_and_no_output(wheel):
+    wheel.send(30.0, -0.004, expect_output=False)
+    status = wheel.status_matching(2, 'deflection', '< 0')
+    assert 'H >= 0' in status.message
+    wheel.peer.spin_for(0.2)
+    assert not wheel.wrenches
+
+
+def test_speed_outside_the_table_is_clamped_and_flagged(wheel):
+    wrench, _patch, state = wheel.send(1.0e4, 0.02)
+    fields = dict(zip(STATE_FIELDS, state.data))
+    assert int(fields['flags']) & int(Flag.OUT_OF_TABLE)
+    assert fields['omega_rad_s'] < 1.0e4  # the clamped value actually used
+    assert all(math.isfinite(v) for v in (wrench.wrench.force.x, wrench.wrench.force.z))
+    wheel.status_matching(1, 'outside the table', 'clamped')
+
+
+def test_pressure_outside_the_table_is_clamped_and_flagged(wheel):
+    wheel.pressure.publish(Float64(data=5.0e6))
+    wheel.peer.spin_for(0.05)
+    _wrench, _patch, state = wheel.send(30.0, 0.02)
+    fields = dict(zip(STATE_FIELDS, state.data))
+    assert int(fields['flags']) & int(Flag.OUT_OF_TABLE)
+    assert fields['pressure_Pa'] < 5.0e6
+    wheel.status_matching(1, 'outside the table')
+    wheel.pressure.publish(Float64(data=math.nan))
+    wheel.peer.spin_for(0.05)
+    wheel.send(30.0, 0.02, expect_output=False)
+    wheel.status_matching(2, 'inflation_pressure', 'no output')
+    wheel.peer.spin_for(0.2)
+    assert not wheel.wrenches
+    # Let the bad pressure go stale so the later tests use the parameter.
+    wheel.peer.spin_for(STALE_TIMEOUT_S + 0.2)
+
+
+def test_stale_deflection_stops_the_outputs(wheel):
+    wheel.send(30.0, 0.02)
+    wheel.clear()
+    wheel.peer.spin_for(STALE_TIMEOUT_S + 0.3)
+    wheel.speed.publish(Float64(data=30.0))
+    status = wheel.status_matching(2, 'deflection', 'stale')
+    assert 'stale_timeout' in status.message
+    wheel.peer.spin_for(0.2)
+    assert not wheel.wrenches
+
+
+def test_reversed_rotation_flips_drag_and_moment(wheel):
+    forward, _p, _s = wheel.send(30.0, 0.02)
+    force_x, torque_y = forward.wrench.force.x, forward.wrench.torque.y
+    backward, _p, state = wheel.send(-30.0, 0.02)
+    assert backward.wrench.force.x == pytest.approx(-force_x)
+    assert backward.wrench.torque.y == pytest.approx(-torque_y)
+    assert backward.wrench.force.z == pytest.approx(forward.wrench.force.z)
+    assert int(dict(zip(STATE_FIELDS, state.data))['flags']) & int(Flag.REVERSED_ROTATION)
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('loss_law', 'elastic', 'viscous, structural'),
+    ('inflation_pressure', -5.0, 'inflation_pressure'),
+    ('tire', 'no_such_tire', 'unknown tire'),
+    ('table_path', '/nonexistent/table.npz', 'table_path'),
+    ('publish_mode', 'sometimes', 'on_input, rate'),
+    ('stale_timeout', 0.0, ''),
+])
+def test_bad_parameter_is_rejected_and_the_old_value_kept(wheel, name, value, words):
+    (result,) = wheel.peer.set_parameters(NODE, {name: value})
+    assert not result.successful
+    assert words in result.reason
+    # The node still works with its old values.
+    _wrench, _patch, state = wheel.send(30.0, 0.02)
+    assert dict(zip(STATE_FIELDS, state.data))['pressure_Pa'] == pytest.approx(PRESSURE_PA)
+
+
+def test_read_only_parameter_is_rejected(wheel):
+    (result,) = wheel.peer.set_parameters(NODE, {'qos_depth': 5})
+    assert not result.successful
+
+
+def test_good_parameter_change_takes_effect(wheel):
+    (result,) = wheel.peer.set_parameters(NODE, {'inflation_pressure': 180000.0})
+    assert result.successful, result.reason
+    try:
+        _wrench, _patch, state = wheel.send(30.0, 0.02)
+        assert dict(zip(STATE_FIELDS, state.data))['pressure_Pa'] == pytest.approx(180000.0)
+    finally:
+        wheel.peer.set_parameters(NODE, {'inflation_pressure': PRESSURE_PA})

@@ -1,0 +1,74 @@
+"""
+Health of ``tire_shell_node``: named conditions, summarized into one DiagnosticStatus.
+
+Each part of the node (an input, the table, the model flags, the recorder) sets or clears its
+own condition. The status level is the worst condition's; the message lists the conditions at
+that level and above WARN, each saying what is wrong and how to fix it.
+
+Levels, as documented in docs/readme_node.md: ERROR means outputs are stopped (an input is
+missing, stale or invalid, or the point has no finite solution); WARN means outputs continue
+but need care (clamped to the table, model flags, stale pressure, recording failed).
+"""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+# Levels as ints (rclpy gives DiagnosticStatus.OK etc. as one-byte ``bytes``).
+OK = 0
+WARN = 1
+ERROR = 2
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+
+
+class Health:
+    """Conditions by key: ``key -> (level, message)``; absent keys are fine."""
+
+    def __init__(self):
+        self._conditions = {}
+
+    def set(self, key, level, message):
+        """Raise (or lower) condition ``key`` to ``level`` with ``message``."""
+        if level == OK:
+            self._conditions.pop(key, None)
+        else:
+            self._conditions[key] = (level, message)
+
+    def clear(self, key):
+        """Remove condition ``key``."""
+        self._conditions.pop(key, None)
+
+    def level_of(self, key):
+        """Return the level of condition ``key`` (OK when absent)."""
+        return self._conditions.get(key, (OK, ''))[0]
+
+    def summary(self, ok_message='publishing'):
+        """Return ``(level, message)``: the worst level and every non-OK message, worst first."""
+        if not self._conditions:
+            return OK, ok_message
+        items = sorted(self._conditions.items(), key=lambda kv: (-kv[1][0], kv[0]))
+        level = items[0][1][0]
+        return level, '; '.join(f'{key}: {message}' for key, (_lvl, message) in items)
+
+
+def status_array(stamp, name, hardware_id, level, message, values):
+    """Build a ``DiagnosticArray`` with one status.
+
+    Parameters
+    ----------
+    stamp : builtin_interfaces.msg.Time
+        Header stamp (node clock).
+    name, hardware_id : str
+        Status name (the node's full name) and hardware id (the tire).
+    level : int
+        OK, WARN or ERROR (0, 1, 2).
+    message : str
+        Summary message.
+    values : list of (str, object)
+        Key values; values are converted with ``str``.
+
+    """
+    status = DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array

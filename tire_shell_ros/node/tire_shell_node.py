@@ -1,0 +1,591 @@
+"""
+``tire_shell_node``: wheel speed and deflection in, tire wrench, patch edges and state out.
+
+One node per wheel, all names relative, so ``__ns:=/fl`` puts a wheel's topics under ``/fl``.
+The heavy work (the shell model) is done once, in the lookup table; a callback is one table
+lookup (a few microseconds) and three publishes. Behaviour on bad input is documented in
+docs/readme_node.md; in short: invalid, stale or missing inputs stop the outputs (ERROR), points
+outside the table are clamped and flagged (WARN).
+"""
+
+import functools
+import math
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (
+    InvalidParameterTypeException, InvalidParameterValueException, ParameterException)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from tire_shell_ros.model.flags import Flag, flag_names
+from tire_shell_ros.node import diagnostics, parameters
+from tire_shell_ros.node.diagnostics import ERROR, OK, WARN
+from tire_shell_ros.node.messages import missing_fields, OutputMessages
+from tire_shell_ros.node.recorder import Recorder, unique_bag_path
+
+NODE_NAME = 'tire_shell_node'
+_OUT_OF_TABLE = int(Flag.OUT_OF_TABLE)
+_STALE = int(Flag.STALE_INPUT)
+# Model flags that are worth a WARN when an output is still published.
+_CARE_FLAGS = int(Flag.NO_CONTACT | Flag.PAST_CRITICAL_SPEED | Flag.NEAR_CRITICAL_SPEED
+                  | Flag.WEAK_WAVE_DECAY | Flag.SHELL_UNSTABLE | Flag.EDGE_NOT_FOUND)
+# The fastest a change of state re-publishes /diagnostics [s]; the timer catches the rest.
+_MIN_CHANGE_INTERVAL_S = 0.1
+
+
+class StartupError(Exception):
+    """A start-up problem the user can fix (bad parameter, unusable table): no traceback."""
+
+
+def load_table(config):
+    """Load the lookup table ``config`` asks for.
+
+    Parameters
+    ----------
+    config : parameters.Config
+        ``table_path`` (a file, whose own tire is used) or ``tire`` + ``loss_law`` (default
+        table, built and cached on first use).
+
+    Raises
+    ------
+    StartupError
+        With the table/tire error's message (names the file).
+
+    """
+    from tire_shell_ros.table import default_table, TableError, TireTable
+    try:
+        if config.table_path:
+            return TireTable.load(config.table_path, loss_law=config.loss_law)
+        return default_table(config.tire, loss_law=config.loss_law)
+    except (TableError, OSError, ValueError) as exc:
+        raise StartupError(f'cannot load the lookup table: {exc}') from None
+
+
+def guarded(role):
+    """Wrap a callback so an unexpected exception becomes an ERROR diagnostic, not a crash."""
+    def wrap(method):
+        @functools.wraps(method)
+        def callback(self, *args):
+            try:
+                return method(self, *args)
+            except Exception as exc:  # noqa: BLE001 - a callback must never take the node down
+                self.report_exception(role, exc)
+                return None
+        return callback
+    return wrap
+
+
+class _Input:
+    """The latest value of one input: value, receipt time on the node clock, stamp."""
+
+    __slots__ = ('value', 'received_ns', 'stamp', 'count')
+
+    def __init__(self):
+        self.value = None
+        self.received_ns = None
+        self.stamp = None
+        self.count = 0
+
+    def update(self, value, received_ns, stamp=None):
+        self.value = value
+        self.received_ns = received_ns
+        self.stamp = stamp
+        self.count += 1
+
+    def age_s(self, now_ns):
+        return (now_ns - self.received_ns) * 1e-9
+
+
+class TireShellNode(Node):
+    """
+    The rolling-tire estimator node for one wheel.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to ``rclpy.node.Node`` (e.g. ``namespace``, ``parameter_overrides``).
+
+    Raises
+    ------
+    StartupError
+        For a bad parameter value or an unusable table (the node is destroyed first).
+
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        try:
+            self._setup()
+        except BaseException:
+            self.destroy_node()
+            raise
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self):
+        self._config = None
+        self._lock = threading.RLock()
+        self.health = diagnostics.Health()
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        try:
+            self._config = parameters.declare(self)
+        except (InvalidParameterValueException, InvalidParameterTypeException,
+                ParameterException) as exc:
+            raise StartupError(f'bad parameter: {exc}') from None
+        config = self._config
+        if config.wheel_speed_source == 'joint_state' and not config.wheel_joint:
+            raise StartupError('parameter wheel_joint: wheel_speed_source is joint_state, so '
+                               'wheel_joint must name the joint to read (e.g. fl_wheel_joint)')
+        for name in parameters.unknown_overrides(self):
+            self.get_logger().warning(
+                f'parameter {name!r} is not a tire_shell_node parameter (typo?); ignored')
+        self.table = load_table(config)
+        self._reloading = False
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+        self.inputs = {'wheel_speed': _Input(), 'deflection': _Input(),
+                       'inflation_pressure': _Input()}
+        self.published = 0
+        self.rejected = 0
+        self.last_result = None
+        self.outputs = OutputMessages(config.frame_id)
+
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=config.qos_depth,
+            reliability=(ReliabilityPolicy.BEST_EFFORT if config.qos_reliability == 'best_effort'
+                         else ReliabilityPolicy.RELIABLE))
+        self.wrench_pub = self.create_publisher(WrenchStamped, 'tire_wrench', qos)
+        self.patch_pub = self.create_publisher(Float64MultiArray, 'patch_edges', qos)
+        self.state_pub = self.create_publisher(Float64MultiArray, 'tire_state', qos)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        if config.wheel_speed_source == 'joint_state':
+            self.speed_sub = self.create_subscription(
+                JointState, config.joint_state_topic, self.on_joint_state, qos)
+        else:
+            self.speed_sub = self.create_subscription(
+                Float64, 'wheel_speed', self.on_wheel_speed, qos)
+        self.deflection_sub = self.create_subscription(
+            Float64, 'deflection', self.on_deflection, qos)
+        self.pressure_sub = self.create_subscription(
+            Float64, 'inflation_pressure', self.on_inflation_pressure, qos)
+
+        self.status_name = f'{NODE_NAME}: {self.get_fully_qualified_name()}'
+        self._last_status = None
+        self._last_status_wall = 0.0
+        self._last_periodic_wall = 0.0
+        # The steady clock keeps /diagnostics alive while a simulation is paused or before its
+        # first /clock message.
+        self.diagnostics_timer = self.create_timer(
+            _MIN_CHANGE_INTERVAL_S, self.on_diagnostics_timer,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.publish_timer = None
+        self._apply_publish_mode(config)
+        self.recorder = None
+        if config.record:
+            self._start_recording(config)
+        self.health.set('wheel_speed', WARN, self._waiting_text('wheel_speed'))
+        self.health.set('deflection', WARN, self._waiting_text('deflection'))
+        self.get_logger().info(
+            f'tire {self.table.tire.name}, {self.table.loss_law} loss, table '
+            f'{self.table.path or "(built in memory)"}; publish_mode {config.publish_mode}, '
+            f'speed from {self.speed_sub.topic_name}')
+
+    @property
+    def config(self):
+        """The parameter values in force (``parameters.Config``)."""
+        return self._config
+
+    @property
+    def executor_name(self):
+        """The ``executor`` parameter: which executor main() spins with."""
+        return self._config.executor
+
+    def _apply_publish_mode(self, config):
+        if self.publish_timer is not None:
+            self.destroy_timer(self.publish_timer)
+            self.publish_timer = None
+        if config.publish_mode == 'rate':
+            # Node clock: with use_sim_time the rate is in simulated time.
+            self.publish_timer = self.create_timer(1.0 / config.publish_rate,
+                                                   self.on_publish_timer)
+
+    def _waiting_text(self, name):
+        topic = {'wheel_speed': self.speed_sub.topic_name,
+                 'deflection': self.deflection_sub.topic_name}[name]
+        kind = ('sensor_msgs/JointState' if name == 'wheel_speed'
+                and self._config.wheel_speed_source == 'joint_state' else 'std_msgs/Float64')
+        return f'no message on {topic} yet: publish {kind} there (or remap the topic)'
+
+    # ------------------------------------------------------------- parameters
+    def on_set_parameters(self, params):
+        """Validate proposed parameter values (only this node's names); no side effects."""
+        return parameters.validate(params, self._config)
+
+    @guarded('parameters')
+    def on_parameters_set(self, params):
+        """Act on accepted parameter changes: reload the table, switch modes, recording."""
+        changes = {p.name: p.value for p in params if p.name in parameters.SPEC_BY_NAME}
+        if not changes:
+            return
+        old, new = self._config, self._config.replaced(changes)
+        self._config = new
+        if new.frame_id != old.frame_id:
+            self.outputs.set_frame_id(new.frame_id)
+        if (new.publish_mode, new.publish_rate) != (old.publish_mode, old.publish_rate):
+            self._apply_publish_mode(new)
+        if (new.tire, new.loss_law, new.table_path) != (old.tire, old.loss_law,
+                                                        old.table_path):
+            self._reload_table_async(new)
+        if new.record != old.record or (new.record and new.record_path != old.record_path):
+            self._stop_recording()
+            if new.record:
+                self._start_recording(new)
+        self.publish_diagnostics(force=True)
+
+    def _reload_table_async(self, config):
+        """Load the new table off the executor thread; the old one serves until it is ready."""
+        self.health.set('table', WARN, f'loading the table for {config.tire} '
+                        f'({config.loss_law}); outputs use the previous table until then')
+        self._reloading = True
+
+        def work():
+            try:
+                table = load_table(config)
+            except StartupError as exc:
+                self.health.set('table', ERROR, f'{exc}; still using the previous table '
+                                f'({self.table.tire.name}, {self.table.loss_law}): fix tire, '
+                                'loss_law or table_path')
+            else:
+                with self._lock:
+                    self.table = table
+                self.health.clear('table')
+                self.get_logger().info(f'table reloaded: {table.tire.name}, {table.loss_law}')
+            finally:
+                self._reloading = False
+
+        threading.Thread(target=work, name='table-reload', daemon=True).start()
+
+    # -------------------------------------------------------------- recording
+    def _start_recording(self, config):
+        path = unique_bag_path(config.record_path, self.get_namespace())
+        try:
+            self.recorder = Recorder(path)
+        except Exception as exc:  # noqa: BLE001 - BagError or OSError: report, keep running
+            self.recorder = None
+            self.health.set('recording', WARN, f'cannot record to {path}: {exc}; outputs '
+                            'continue: fix record_path, then set record false and true')
+            return
+        self.health.clear('recording')
+        self.get_logger().info(f'recording to {path}')
+
+    def _stop_recording(self):
+        recorder, self.recorder = self.recorder, None
+        if recorder is not None:
+            error = recorder.close()
+            if error:
+                self.get_logger().error(f'recording {recorder.path}: {error}')
+            else:
+                self.get_logger().info(f'recorded {recorder.count} messages to {recorder.path}')
+
+    def _record(self, topic, msg, now_ns):
+        recorder = self.recorder
+        if recorder is None:
+            return
+        recorder.write(topic, msg, now_ns)
+        if recorder.error is not None and self.health.level_of('recording') == OK:
+            self.health.set('recording', WARN,
+                            f'recording to {recorder.path} failed: {recorder.error}; outputs '
+                            'continue unrecorded: free disk space, then set record false '
+                            'and true to start a new bag')
+
+    # ----------------------------------------------------------------- inputs
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    @guarded('wheel_speed')
+    def on_wheel_speed(self, msg):
+        """Take a wheel speed Ω [rad/s] (std_msgs/Float64); publish in mode on_input."""
+        now_ns = self._now_ns()
+        self._record(self.speed_sub.topic_name, msg, now_ns)
+        self._take_speed(msg.data, now_ns, None)
+
+    @guarded('joint_state')
+    def on_joint_state(self, msg):
+        """Take the wheel joint's velocity [rad/s] from a JointState, keeping its stamp."""
+        now_ns = self._now_ns()
+        self._record(self.speed_sub.topic_name, msg, now_ns)
+        joint = self._config.wheel_joint
+        try:
+            index = msg.name.index(joint)
+            velocity = msg.velocity[index]
+        except (ValueError, IndexError):
+            self.rejected += 1
+            self.health.set('wheel_speed', ERROR,
+                            f'joint {joint!r} has no velocity in {self.speed_sub.topic_name} '
+                            f'(joints: {", ".join(msg.name[:8]) or "none"}): set wheel_joint '
+                            'to one of them')
+            self.publish_diagnostics()
+            return
+        stamp = msg.header.stamp
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            stamp = None
+        self._take_speed(velocity, now_ns, stamp)
+
+    def _take_speed(self, value, now_ns, stamp):
+        self.inputs['wheel_speed'].update(float(value), now_ns, stamp)
+        if self._config.publish_mode == 'on_input':
+            self._evaluate_and_publish(now_ns, stamp)
+
+    @guarded('deflection')
+    def on_deflection(self, msg):
+        """Take a deflection H [m] (std_msgs/Float64, compression positive)."""
+        now_ns = self._now_ns()
+        self._record(self.deflection_sub.topic_name, msg, now_ns)
+        self.inputs['deflection'].update(float(msg.data), now_ns)
+
+    @guarded('inflation_pressure')
+    def on_inflation_pressure(self, msg):
+        """Take an inflation pressure p0 [Pa]; it replaces the parameter while fresh."""
+        now_ns = self._now_ns()
+        self._record(self.pressure_sub.topic_name, msg, now_ns)
+        self.inputs['inflation_pressure'].update(float(msg.data), now_ns)
+
+    @guarded('publish_timer')
+    def on_publish_timer(self):
+        """Publish the latest inputs' outputs (publish_mode rate)."""
+        speed = self.inputs['wheel_speed']
+        self._evaluate_and_publish(self._now_ns(), speed.stamp)
+
+    # ------------------------------------------------------------- evaluation
+    def _check_input(self, name, now_ns, topic):
+        """Return the input's value, or None after setting its ERROR/WARN condition."""
+        entry = self.inputs[name]
+        if entry.value is None:
+            self.health.set(name, WARN, self._waiting_text(name))
+            return None
+        value = entry.value
+        if not math.isfinite(value):
+            self.health.set(name, ERROR, f'{topic} is {value}: no output until a finite value '
+                            'arrives; fix its publisher')
+            return None
+        age_s = entry.age_s(now_ns)
+        if age_s > self._config.stale_timeout:
+            self.health.set(name, ERROR, f'{topic} is stale ({age_s:.3g} s old, stale_timeout '
+                            f'{self._config.stale_timeout:g} s): no output until it is '
+                            'fresh; check its publisher or raise stale_timeout')
+            return None
+        if name == 'deflection' and value < 0.0:
+            self.health.set(name, ERROR, f'{topic} is {value:.6g} m < 0 (wheel off the ground '
+                            'or sign reversed): no output; publish compression as H >= 0')
+            return None
+        self.health.clear(name)
+        return value
+
+    def _pressure(self, now_ns):
+        """Return (pressure [Pa] or None, extra flags) from the topic while fresh, else param."""
+        entry = self.inputs['inflation_pressure']
+        topic = self.pressure_sub.topic_name
+        if entry.value is None:
+            return self._config.inflation_pressure, 0
+        value = entry.value
+        age_s = entry.age_s(now_ns)
+        if age_s > self._config.stale_timeout:
+            self.health.set('inflation_pressure', WARN,
+                            f'{topic} is stale ({age_s:.3g} s old): using the parameter '
+                            f'inflation_pressure {self._config.inflation_pressure:g} Pa, '
+                            'outputs flagged stale_input')
+            return self._config.inflation_pressure, _STALE
+        if not (math.isfinite(value) and value > 0.0):
+            self.health.set('inflation_pressure', ERROR, f'{topic} is {value!r} Pa: no output '
+                            'until a finite pressure > 0 arrives; fix its publisher')
+            return None, 0
+        self.health.clear('inflation_pressure')
+        return value, 0
+
+    def evaluate(self, now_ns):
+        """Look the latest inputs up; return ``(result, extra_flags)`` or None for no output."""
+        omega = self._check_input('wheel_speed', now_ns, self.speed_sub.topic_name)
+        deflection = self._check_input('deflection', now_ns, self.deflection_sub.topic_name)
+        pressure, extra = self._pressure(now_ns)
+        if omega is None or deflection is None or pressure is None:
+            return None
+        with self._lock:
+            table = self.table
+        result = table.lookup(omega, deflection, pressure)
+        flags = int(result['flags']) | extra
+        bad = missing_fields(result)
+        if bad:
+            self.health.set('model', ERROR, f'no finite solution at Ω {omega:g} rad/s, H '
+                            f'{deflection:g} m, p0 {pressure:g} Pa ({", ".join(bad)} undefined; '
+                            f'flags: {", ".join(flag_names(flags)) or "none"}): no output')
+            return None
+        if flags & _OUT_OF_TABLE:
+            low_o, high_o = table.omega_range
+            low_h, high_h = table.deflection_range
+            low_p, high_p = table.pressure_range
+            self.health.set('table_range', WARN,
+                            'input outside the table, clamped (flag out_of_table): table '
+                            f'covers Ω {low_o:g}..{high_o:g} rad/s, H {low_h:g}..{high_h:g} m, '
+                            f'p0 {low_p:g}..{high_p:g} Pa; build a wider table '
+                            '(tire-shell build-table) if this is normal operation')
+        else:
+            self.health.clear('table_range')
+        if flags & _CARE_FLAGS:
+            self.health.set('model', WARN, 'model flags: '
+                            + ', '.join(flag_names(flags & _CARE_FLAGS))
+                            + ' (estimate published; see the flags field of tire_state)')
+        else:
+            self.health.clear('model')
+        return result, extra
+
+    def _evaluate_and_publish(self, now_ns, stamp):
+        evaluated = self.evaluate(now_ns)
+        if evaluated is None:
+            self.rejected += 1
+            self.publish_diagnostics()
+            return
+        result, extra = evaluated
+        if stamp is None:
+            stamp = self.get_clock().now().to_msg()
+        outputs = self.outputs
+        outputs.fill(result, stamp, extra)
+        self.wrench_pub.publish(outputs.wrench)
+        self.patch_pub.publish(outputs.patch_edges)
+        self.state_pub.publish(outputs.tire_state)
+        self.published += 1
+        self.last_result = result
+        if self.recorder is not None:
+            self._record(self.wrench_pub.topic_name, outputs.wrench, now_ns)
+            self._record(self.patch_pub.topic_name, outputs.patch_edges, now_ns)
+            self._record(self.state_pub.topic_name, outputs.tire_state, now_ns)
+        self.publish_diagnostics()
+
+    # ------------------------------------------------------------ diagnostics
+    def report_exception(self, role, exc):
+        """Turn an unexpected exception in callback ``role`` into an ERROR diagnostic."""
+        self.health.set('internal', ERROR, f'unexpected {type(exc).__name__} in {role}: {exc} '
+                        '(a bug: please report it with the input that caused it)')
+        self.get_logger().error(f'{role}: {type(exc).__name__}: {exc}',
+                                throttle_duration_sec=5.0)
+        try:
+            self.publish_diagnostics()
+        except Exception:  # noqa: BLE001 - never raise out of the error path
+            pass
+
+    def _key_values(self):
+        config = self._config
+        table = self.table
+        values = [('tire', table.tire.name), ('loss_law', table.loss_law),
+                  ('table', str(table.path or '(in memory)')),
+                  ('publish_mode', config.publish_mode),
+                  ('wheel_speed_source', config.wheel_speed_source)]
+        for name, entry in self.inputs.items():
+            values.append((f'{name}_received', entry.count))
+        values += [('outputs_published', self.published), ('inputs_without_output', self.rejected)]
+        result = self.last_result
+        if result is not None:
+            values += [('omega_rad_s', f'{float(result["omega_rad_s"]):.6g}'),
+                       ('deflection_m', f'{float(result["deflection_m"]):.6g}'),
+                       ('pressure_Pa', f'{float(result["pressure_Pa"]):.6g}'),
+                       ('load_N', f'{float(result["load_N"]):.6g}'),
+                       ('drag_N', f'{float(result["drag_N"]):.6g}'),
+                       ('flags', ','.join(flag_names(result['flags'])) or 'none')]
+        recorder = self.recorder
+        values.append(('recording', 'off' if recorder is None else (
+            f'{recorder.path} ({recorder.count} messages)' if recorder.active
+            else f'failed: {recorder.path}: {recorder.error}')))
+        return values
+
+    def publish_diagnostics(self, force=False):
+        """Publish /diagnostics if the status changed (at most every 0.1 s) or ``force``."""
+        level, message = self.health.summary()
+        now_wall = time.monotonic()
+        changed = (level, message) != self._last_status
+        if not force:
+            if not changed or now_wall - self._last_status_wall < _MIN_CHANGE_INTERVAL_S:
+                return
+        self._last_status = (level, message)
+        self._last_status_wall = now_wall
+        self.diagnostics_pub.publish(diagnostics.status_array(
+            self.get_clock().now().to_msg(), self.status_name, self.table.tire.name, level,
+            message, self._key_values()))
+
+    @guarded('diagnostics')
+    def on_diagnostics_timer(self):
+        """Publish /diagnostics every diagnostics_period, and pending state changes sooner."""
+        now_ns = self._now_ns()
+        # Staleness shows even when no wheel-speed message arrives to trigger an evaluation.
+        for name, topic in (('wheel_speed', self.speed_sub.topic_name),
+                            ('deflection', self.deflection_sub.topic_name)):
+            entry = self.inputs[name]
+            if (entry.value is not None
+                    and entry.age_s(now_ns) > self._config.stale_timeout):
+                self._check_input(name, now_ns, topic)
+        now_wall = time.monotonic()
+        if now_wall - self._last_periodic_wall >= self._config.diagnostics_period:
+            self._last_periodic_wall = now_wall
+            self.publish_diagnostics(force=True)
+        else:
+            self.publish_diagnostics()
+
+    # --------------------------------------------------------------- shutdown
+    def destroy_node(self):
+        """Finish the recording (if any), then destroy the node."""
+        if getattr(self, 'recorder', None) is not None:
+            self._stop_recording()
+        return super().destroy_node()
+
+
+def make_executor(name):
+    """Return the executor ``name`` ('single_threaded' or 'events') for the default context."""
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def spin(executor, name):
+    """Spin until shutdown.
+
+    ``EventsExecutor.spin()`` in rclpy 7.1.6 never runs a callback here and ignores SIGINT, so
+    the events executor is spun with ``spin_once``, which works and still returns on shutdown.
+    """
+    if name == 'events':
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
+    else:
+        executor.spin()
+
+
+def main(args=None):
+    """Entry point of the ``tire_shell_node`` console script (``--ros-args`` welcome)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = TireShellNode()
+        executor = make_executor(node.executor_name)
+        executor.add_node(node)
+        spin(executor, node.executor_name)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
