@@ -1,0 +1,227 @@
+"""``tire_shell_play``: publish a bag's messages with their original timing, like ``ros2 bag play``.
+
+Messages are published as the stored CDR bytes (no deserialization). The time between two
+messages is their log-time difference divided by ``--rate``; the publish order is log-time
+order. Topics whose type is not installed are skipped, with a message saying so. Opens
+rosbag2-written bags (folders with metadata.yaml, split files, single .mcap files) and bags
+written by rosbags or by this package.
+
+    tire_shell_play BAG [--rate R] [--clock [HZ]] [--loop] [--topics T ...]
+                        [--start-offset S] [--remap OLD:=NEW ...]
+"""
+
+import argparse
+import signal
+import sys
+import time
+
+from tire_shell_ros.bag import BagError, BagReader
+from tire_shell_ros.ros.record import import_message_type
+
+NODE_NAME = 'tire_shell_play'
+
+
+def build_parser():
+    """Command-line interface."""
+    parser = argparse.ArgumentParser(prog='tire_shell_play', description=__doc__.split('\n')[0])
+    parser.add_argument('bag', help='bag folder or .mcap file')
+    parser.add_argument('-r', '--rate', type=float, default=1.0,
+                        help='playback speed factor (2: twice as fast)')
+    parser.add_argument('--clock', nargs='?', type=float, const=40.0, default=0.0, metavar='HZ',
+                        help='publish /clock (rosgraph_msgs/Clock) at HZ (default 40) in bag time')
+    parser.add_argument('-l', '--loop', action='store_true', help='play again and again')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
+    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                        help='skip the first S seconds of the bag')
+    parser.add_argument('--remap', action='append', default=[], metavar='OLD:=NEW',
+                        help='publish topic OLD as NEW (repeatable)')
+    parser.add_argument('--delay', type=float, default=0.0, metavar='S',
+                        help='wait S seconds after creating the publishers')
+    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                        help='wait up to S seconds until every topic has a subscriber')
+    parser.add_argument('--qos-depth', type=int, default=1000, help='publisher queue depth')
+    return parser
+
+
+def parse_remaps(items):
+    """``['a:=b']`` -> ``{'a': 'b'}``; raises ValueError on a malformed item."""
+    remaps = {}
+    for item in items:
+        old, sep, new = item.partition(':=')
+        if not sep or not old or not new:
+            raise ValueError(f'--remap {item!r}: expected OLD:=NEW')
+        remaps[old] = new
+    return remaps
+
+
+def publisher_qos(offered, depth):
+    """QoS for replaying a topic: the recorded offer if all publishers agreed, else defaults."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    reliability = ReliabilityPolicy.RELIABLE
+    durability = DurabilityPolicy.VOLATILE
+    if offered:
+        rel = {p.get('reliability') for p in offered}
+        dur = {p.get('durability') for p in offered}
+        if rel == {'best_effort'}:
+            reliability = ReliabilityPolicy.BEST_EFFORT
+        if dur == {'transient_local'}:
+            durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
+class Player:
+    """Publishers for a bag's topics and the timed publish loop."""
+
+    def __init__(self, node, reader, *, topics=None, remaps=None, depth=1000, clock_hz=0.0):
+        self.node = node
+        self.reader = reader
+        self.publishers = {}
+        self.skipped = {}
+        self.counts = {}
+        remaps = remaps or {}
+        wanted = reader.topics if topics is None else {
+            t: reader.topics[t] for t in topics if t in reader.topics}
+        for topic in (topics or []):
+            if topic not in reader.topics:
+                self.skipped[topic] = 'not in the bag'
+        for topic, info in wanted.items():
+            msg_class = import_message_type(info.msg_type)
+            if msg_class is None:
+                self.skipped[topic] = f'type {info.msg_type or "?"} is not installed'
+                continue
+            if info.serialization_format not in ('cdr', ''):
+                self.skipped[topic] = f'serialization {info.serialization_format} is not cdr'
+                continue
+            self.publishers[topic] = node.create_publisher(
+                msg_class, remaps.get(topic, topic),
+                publisher_qos(info.offered_qos_profiles, depth))
+            self.counts[topic] = 0
+        self.clock_publisher = None
+        self.clock_period_s = 1.0 / clock_hz if clock_hz > 0 else 0.0
+        if clock_hz > 0:
+            from rosgraph_msgs.msg import Clock
+            self.clock_publisher = node.create_publisher(Clock, '/clock', 10)
+            self._clock_msg = Clock()
+
+    def wait_for_subscribers(self, timeout_s):
+        """Wait until every publisher has a subscriber (or the timeout); True if all do."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
+                return True
+            time.sleep(0.02)
+        return False
+
+    def _publish_clock(self, bag_time_ns):
+        msg = self._clock_msg
+        msg.clock.sec = bag_time_ns // 1_000_000_000
+        msg.clock.nanosec = bag_time_ns % 1_000_000_000
+        self.clock_publisher.publish(msg)
+
+    def play_once(self, *, rate=1.0, start_offset_s=0.0):
+        """Publish the bag once with its timing scaled by ``1 / rate``; returns messages sent."""
+        if not self.publishers:
+            return 0
+        start_ns = self.reader.start_time_ns + int(start_offset_s * 1e9)
+        sent = 0
+        wall_start = None
+        bag_start = None
+        next_clock = 0.0
+        publishers = self.publishers
+        for msg in self.reader.messages(topics=list(publishers), start_time_ns=start_ns):
+            if wall_start is None:
+                wall_start = time.monotonic()
+                bag_start = msg.log_time_ns
+            target = wall_start + (msg.log_time_ns - bag_start) / 1e9 / rate
+            while True:
+                now = time.monotonic()
+                if self.clock_publisher is not None and now >= next_clock:
+                    self._publish_clock(bag_start + int((now - wall_start) * rate * 1e9))
+                    next_clock = now + self.clock_period_s
+                delay = target - now
+                if delay <= 0:
+                    break
+                if self.clock_publisher is not None:
+                    delay = min(delay, max(next_clock - now, 0.0))
+                time.sleep(delay)
+            publishers[msg.topic].publish(msg.data)
+            self.counts[msg.topic] += 1
+            sent += 1
+        return sent
+
+
+def _interrupt(_signum, _frame):
+    raise KeyboardInterrupt
+
+
+def main(argv=None):
+    """Entry point of ``tire_shell_play``."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    if argv is None:
+        argv = sys.argv
+    args = build_parser().parse_args(remove_ros_args(list(argv))[1:])
+    if args.rate <= 0:
+        print('tire_shell_play: error: --rate must be > 0', file=sys.stderr)
+        return 2
+    try:
+        remaps = parse_remaps(args.remap)
+        reader = BagReader(args.bag)
+    except (ValueError, BagError) as exc:
+        print(f'tire_shell_play: error: {exc}', file=sys.stderr)
+        return 2
+    for path, problem in reader.problems().items():
+        print(f'tire_shell_play: note: {path} is unfinished ({problem}); playing what it holds',
+              file=sys.stderr)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    node = rclpy.create_node(NODE_NAME)
+    code = 0
+    player = None
+    try:
+        player = Player(node, reader, topics=args.topics, remaps=remaps, depth=args.qos_depth,
+                        clock_hz=args.clock)
+        for topic, reason in sorted(player.skipped.items()):
+            print(f'Skipping {topic}: {reason}', file=sys.stderr, flush=True)
+        if not player.publishers:
+            print('tire_shell_play: error: nothing to play', file=sys.stderr)
+            code = 2
+        else:
+            if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
+                    args.wait_for_subscribers):
+                print('tire_shell_play: note: not every topic has a subscriber; playing anyway',
+                      file=sys.stderr)
+            if args.delay > 0:
+                time.sleep(args.delay)
+            print(f'Playing {reader.path} ({len(player.publishers)} topics, rate {args.rate})',
+                  flush=True)
+            while True:
+                player.play_once(rate=args.rate, start_offset_s=args.start_offset)
+                if not args.loop:
+                    break
+    except KeyboardInterrupt:
+        pass
+    except BagError as exc:
+        print(f'tire_shell_play: error: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if player is not None:
+            total = sum(player.counts.values())
+            print(f'Published {total} messages', flush=True)
+            for topic, count in sorted(player.counts.items()):
+                print(f'  {topic}: {count}', flush=True)
+            # Give reliable subscribers a moment to fetch the last samples before the
+            # publishers (and their history) go away.
+            time.sleep(0.2)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        reader.close()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
