@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Regenerate bags/sample_drive/ (the committed sample input bag), deterministically.
+"""
+Regenerate bags/sample_drive/ (the committed sample input bag), deterministically.
 
-    python scripts/make_sample_bag.py [--output bags/sample_drive] [--rate 200] [--overwrite]
+python scripts/make_sample_bag.py [--output bags/sample_drive] [--rate 200] [--overwrite]
 """
 
 import argparse

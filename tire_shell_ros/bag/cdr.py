@@ -1,4 +1,5 @@
-"""Vectorized CDR for the fixed-size messages the tire tools use (std_msgs/Float64).
+"""
+Vectorized CDR for the fixed-size messages the tire tools use (std_msgs/Float64).
 
 A CDR message starts with a 4-byte encapsulation header: ``00 01 00 00`` little endian (what
 every ROS 2 RMW here emits), ``00 00 00 00`` big endian. std_msgs/Float64 is that header plus one
@@ -17,7 +18,8 @@ _FLOAT64_DTYPE = np.dtype([('header', 'V4'), ('data', '<f8')])
 
 
 def encode_float64(values):
-    """Serialize values as std_msgs/Float64 CDR messages.
+    """
+    Serialize values as std_msgs/Float64 CDR messages.
 
     Parameters
     ----------
@@ -39,7 +41,8 @@ def encode_float64(values):
 
 
 def decode_float64(datas, where='messages'):
-    """Decode std_msgs/Float64 CDR messages into a float64 array.
+    """
+    Decode std_msgs/Float64 CDR messages into a float64 array.
 
     Parameters
     ----------

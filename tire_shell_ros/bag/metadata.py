@@ -1,4 +1,5 @@
-"""rosbag2's ``metadata.yaml`` (version 9, as Jazzy writes it) and QoS profile text.
+"""
+rosbag2's ``metadata.yaml`` (version 9, as Jazzy writes it) and QoS profile text.
 
 Jazzy writes QoS policies as lower-case names (``keep_last``, ``reliable``...) both in
 ``metadata.yaml`` (a YAML list) and in each MCAP channel's ``offered_qos_profiles`` metadata (the
@@ -31,7 +32,8 @@ _LIVELINESS = {0: 'system_default', 1: 'automatic', 2: 'manual_by_node', 3: 'man
 def qos_profile(history='keep_last', depth=10, reliability='reliable', durability='volatile',
                 deadline=None, lifespan=None, liveliness='automatic',
                 liveliness_lease_duration=None, avoid_ros_namespace_conventions=False):
-    """Return one offered QoS profile as the dict rosbag2 version 9 writes.
+    """
+    Return one offered QoS profile as the dict rosbag2 version 9 writes.
 
     Durations are ``{'sec': int, 'nsec': int}``; ``None`` means infinite, which is what a
     default rclpy publisher offers.
@@ -64,7 +66,8 @@ def _duration(value):
 
 
 def parse_qos_profiles(value):
-    """Normalize offered QoS profiles (YAML text or list, any rosbag2 version) to v9 dicts.
+    """
+    Normalize offered QoS profiles (YAML text or list, any rosbag2 version) to v9 dicts.
 
     Raises
     ------
@@ -109,7 +112,8 @@ def dump_qos_profiles(profiles):
 
 def bag_metadata(*, files, topics, compression_format='', compression_mode='',
                  custom_data=None):
-    """Build the ``rosbag2_bagfile_information`` mapping (version 9).
+    """
+    Build the ``rosbag2_bagfile_information`` mapping (version 9).
 
     Parameters
     ----------
@@ -185,7 +189,8 @@ def write_metadata_yaml(bag_dir, info):
 
 
 def read_metadata_yaml(path):
-    """Read a ``metadata.yaml`` (any version) and return its inner mapping.
+    """
+    Read a ``metadata.yaml`` (any version) and return its inner mapping.
 
     Raises
     ------

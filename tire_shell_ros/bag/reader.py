@@ -1,4 +1,5 @@
-"""Read rosbag2 bags (MCAP storage): folders with ``metadata.yaml``, split files, single files.
+"""
+Read rosbag2 bags (MCAP storage): folders with ``metadata.yaml``, split files, single files.
 
 The reader walks each file's data section from the start, as a non-seeking reader does, so a
 file whose writer was killed (no summary, a torn last record) is read as far as its last
@@ -17,8 +18,7 @@ import zlib
 
 import numpy as np
 
-from tire_shell_ros.bag import metadata as md
-from tire_shell_ros.bag import records as rec
+from tire_shell_ros.bag import metadata as md, records as rec
 from tire_shell_ros.bag.errors import BagError, BagFormatError
 
 BagMessage = collections.namedtuple(
@@ -281,7 +281,8 @@ class _FileScan:
         return records
 
     def extract(self, source, channel_ids):
-        """Messages of ``channel_ids`` in a source as arrays, in log-time order.
+        """
+        Messages of ``channel_ids`` in a source as arrays, in log-time order.
 
         Returns (channel ids, log times, publish times, list of bytes) or None when empty.
         """
@@ -372,7 +373,8 @@ def _natural_key(path):
 
 
 def resolve_bag_files(path):
-    """Return (files, metadata.yaml mapping or None) for a bag folder or a ``.mcap`` file.
+    """
+    Return (files, metadata.yaml mapping or None) for a bag folder or a ``.mcap`` file.
 
     Raises
     ------
@@ -411,7 +413,8 @@ def resolve_bag_files(path):
 
 
 class BagReader:
-    """Read a rosbag2 bag (folder or single ``.mcap``), also unfinished ones.
+    """
+    Read a rosbag2 bag (folder or single ``.mcap``), also unfinished ones.
 
     Parameters
     ----------
@@ -587,7 +590,8 @@ class BagReader:
         return sources
 
     def messages(self, topics=None, start_time_ns=None, end_time_ns=None):
-        """Yield :class:`BagMessage` in log-time order (ties: file order).
+        """
+        Yield :class:`BagMessage` in log-time order (ties: file order).
 
         Parameters
         ----------
@@ -632,7 +636,8 @@ class BagReader:
                 yield BagMessage(topic, msg_type, data, log_time, pub_time)
 
     def read_topics(self, topics=None):
-        """Batch read: topic -> (log_times_ns int64 array, list of bytes), each in time order.
+        """
+        Batch read: topic -> (log_times_ns int64 array, list of bytes), each in time order.
 
         One pass over the chunks, vectorized with the message indexes; the fast path for
         offline processing.
@@ -672,7 +677,8 @@ class BagReader:
     def read_topic(self, topic):
         """Batch read of one topic: (log_times_ns int64 array, list of bytes)."""
         if topic not in self.topics:
-            raise BagError(f'{self.path}: no topic {topic} (has: {", ".join(sorted(self.topics))})')
+            known = ', '.join(sorted(self.topics))
+            raise BagError(f'{self.path}: no topic {topic} (has: {known})')
         return self.read_topics([topic])[topic]
 
     def close(self):

@@ -1,4 +1,5 @@
-"""MCAP record layout (https://mcap.dev/spec): opcodes and the encoders the writer needs.
+"""
+MCAP record layout (https://mcap.dev/spec): opcodes and the encoders the writer needs.
 
 Every record is ``opcode (u8) | length (u64) | body``; integers are little endian, strings are
 ``u32 length | UTF-8``, byte arrays ``u32`` (or ``u64`` for chunk records) ``length | bytes``.

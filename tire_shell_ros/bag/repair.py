@@ -1,4 +1,5 @@
-"""Finish bags whose writer died (SIGKILL, power loss, disk full).
+"""
+Finish bags whose writer died (SIGKILL, power loss, disk full).
 
 Such a file has complete chunks followed by, at most, a torn record, and no summary; the bag
 folder has no ``metadata.yaml``. Repair reads each unfinished file as far as it goes, writes a
@@ -61,7 +62,8 @@ def _rewrite(scan, target, compression):
 
 
 def repair_bag(path, *, keep_original=True, compression='zstd'):
-    """Finish every unfinished ``.mcap`` of a bag and (re)write its ``metadata.yaml``.
+    """
+    Finish every unfinished ``.mcap`` of a bag and (re)write its ``metadata.yaml``.
 
     Parameters
     ----------

@@ -1,4 +1,5 @@
-"""A plausible 4-wheel drive as wheel speed and deflection topics, for demos and tests.
+"""
+A plausible 4-wheel drive as wheel speed and deflection topics, for demos and tests.
 
 The car accelerates from rest to 120 km/h, cruises (with one gentle lane change), brakes to rest
 and stands. Each wheel (namespaces ``/fl /fr /rl /rr``) publishes ``<ns>/wheel_speed`` [rad/s]
@@ -59,7 +60,8 @@ def _road_profile(rng, length_m, step_m):
 
 
 def generate(*, duration_s=60.0, rate_hz=200.0, seed=7, start_time_ns=START_TIME_NS):
-    """Compute the drive.
+    """
+    Compute the drive.
 
     Returns
     -------

@@ -1,4 +1,5 @@
-"""ROS 2 message schema text and type hashes, read from the installed interface packages.
+"""
+ROS 2 message schema text and type hashes, read from the installed interface packages.
 
 rosbag2 stores, for every topic type, the ``.msg`` file followed by each dependency's ``.msg``
 after a line of 80 ``=`` and ``MSG: pkg/Type`` (depth first, each dependency once, in sorted
@@ -31,7 +32,8 @@ class SchemaNotFoundError(BagError):
 
 
 def split_type_name(type_name):
-    """Split ``pkg/msg/Type`` or ``pkg/Type`` into ``(pkg, 'msg', Type)``.
+    """
+    Split ``pkg/msg/Type`` or ``pkg/Type`` into ``(pkg, 'msg', Type)``.
 
     Raises
     ------
@@ -93,7 +95,8 @@ def _msg_text(type_name):
 
 @functools.lru_cache(maxsize=None)
 def ros_schema_text(type_name):
-    """Return the full ``ros2msg`` schema text of a type, with its dependencies, as rosbag2.
+    """
+    Return the full ``ros2msg`` schema text of a type, with its dependencies, as rosbag2.
 
     Parameters
     ----------
@@ -131,7 +134,8 @@ def ros_schema_text(type_name):
 
 @functools.lru_cache(maxsize=None)
 def type_hash(type_name):
-    """Return the REP 2011 type hash (``RIHS01_...``) of a type, or '' if not installed.
+    """
+    Return the REP 2011 type hash (``RIHS01_...``) of a type, or '' if not installed.
 
     The hash is read from the type description file ``<share>/<pkg>/msg/<Type>.json`` that the
     interface packages install (rosidl computes it at build time).

@@ -1,4 +1,5 @@
-"""Write rosbag2-layout MCAP bags: a folder with ``metadata.yaml`` and ``<name>_<i>.mcap``.
+"""
+Write rosbag2-layout MCAP bags: a folder with ``metadata.yaml`` and ``<name>_<i>.mcap``.
 
 What rosbag2 (Jazzy) writes, we write: profile ``ros2``; one ``ros2msg`` schema per type with the
 full dependency text; one ``cdr`` channel per topic with ``offered_qos_profiles`` and
@@ -23,11 +24,15 @@ import zlib
 
 import numpy as np
 
-from tire_shell_ros.bag import metadata as md
-from tire_shell_ros.bag import records as rec
+from tire_shell_ros.bag import metadata as md, records as rec
 from tire_shell_ros.bag.errors import BagError, BagExistsError, BagWriteError
-from tire_shell_ros.bag.schemas import normalize_type_name, ros_schema_text, SCHEMA_ENCODING
-from tire_shell_ros.bag.schemas import SchemaNotFoundError, type_hash
+from tire_shell_ros.bag.schemas import (
+    normalize_type_name,
+    ros_schema_text,
+    SCHEMA_ENCODING,
+    SchemaNotFoundError,
+    type_hash,
+)
 
 try:
     from importlib.metadata import version as _dist_version
@@ -84,7 +89,8 @@ class _Channel:
 
 
 class BagWriter:
-    """Write a rosbag2-layout MCAP bag.
+    """
+    Write a rosbag2-layout MCAP bag.
 
     Parameters
     ----------
@@ -211,8 +217,10 @@ class BagWriter:
 
     # -- topics ---------------------------------------------------------------------------------
 
-    def add_topic(self, topic, msg_type, *, qos=None, schema_text=None, serialization_format='cdr'):
-        """Register a topic (once; a second call with the same type is a no-op).
+    def add_topic(self, topic, msg_type, *, qos=None, schema_text=None,
+                  serialization_format='cdr'):
+        """
+        Register a topic (once; a second call with the same type is a no-op).
 
         Parameters
         ----------
@@ -225,6 +233,8 @@ class BagWriter:
             default: one default rclpy publisher profile (reliable, volatile, depth 10).
         schema_text : str or None
             ``ros2msg`` schema; default: assembled from the installed ``.msg`` files.
+        serialization_format : str
+            Message encoding of the channel; rosbag2 records ``cdr``.
 
         """
         with self._lock:
@@ -275,7 +285,8 @@ class BagWriter:
     # -- messages -------------------------------------------------------------------------------
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
-        """Append one serialized (CDR) message.
+        """
+        Append one serialized (CDR) message.
 
         Parameters
         ----------
@@ -332,7 +343,8 @@ class BagWriter:
                 or (now - self._chunk_opened_wall) * 1e9 >= limit)
 
     def write_batch(self, topic, log_times_ns, datas, publish_times_ns=None):
-        """Append many messages of one topic, vectorized (for offline processing).
+        """
+        Append many messages of one topic, vectorized (for offline processing).
 
         Parameters
         ----------
@@ -544,7 +556,8 @@ class BagWriter:
         self._fd = None
 
     def finish(self):
-        """Finish the bag: last chunk, summary, footer, ``metadata.yaml``. Idempotent.
+        """
+        Finish the bag: last chunk, summary, footer, ``metadata.yaml``. Idempotent.
 
         After a write error the ``.mcap`` file is left as it is (readable up to the last
         complete chunk) and ``metadata.yaml`` still describes what reached the disk.

@@ -1,4 +1,5 @@
-"""``tire_shell_play``: publish a bag's messages with their original timing, like ``ros2 bag play``.
+"""
+``tire_shell_play``: publish a bag's messages with their original timing, like ``ros2 bag play``.
 
 Messages are published as the stored CDR bytes (no deserialization). The time between two
 messages is their log-time difference divided by ``--rate``; the publish order is log-time

@@ -1,4 +1,5 @@
-"""``tire_shell_record``: record topics into a rosbag2-layout MCAP bag, like ``ros2 bag record``.
+"""
+``tire_shell_record``: record topics into a rosbag2-layout MCAP bag, like ``ros2 bag record``.
 
 Types are discovered from the graph (the recorder waits for each named topic to appear), the
 offered QoS of every publisher is stored, and messages arrive as the serialized CDR bytes DDS
@@ -20,8 +21,7 @@ import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from tire_shell_ros.bag import BagError, BagWriter
-from tire_shell_ros.bag import metadata as md
+from tire_shell_ros.bag import BagError, BagWriter, metadata as md
 
 NODE_NAME = 'tire_shell_record'
 _HIDDEN = ('/parameter_events', '/rosout')
@@ -154,7 +154,8 @@ class Recorder:
         return [t for t in self.wanted if t not in self.subscriptions and t not in self.skipped]
 
     def spin(self, context, *, period_s, duration_s=0.0):
-        """Wait for messages and drain every ready subscription, until interrupted.
+        """
+        Wait for messages and drain every ready subscription, until interrupted.
 
         A plain loop over an rcl wait set instead of an rclpy executor: each wake-up takes
         every queued message of every ready subscription (``take_message`` in a loop), so the
