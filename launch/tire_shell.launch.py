@@ -44,11 +44,12 @@ def ros_arguments(settings):
 
 def generate_launch_description():
     """Declare ``params_file`` (default: the installed config/params.yaml); start 4 wheels."""
-    from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument
     from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
     from launch_ros.actions import Node
     from launch_ros.substitutions import FindPackageShare
+
+    from launch import LaunchDescription
 
     params_file = LaunchConfiguration('params_file')
     actions = [DeclareLaunchArgument(

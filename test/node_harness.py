@@ -17,10 +17,10 @@ import sys
 import tempfile
 import time
 
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rcl_interfaces.srv import SetParameters
 import yaml
 
 from tire_shell_ros import paths
@@ -109,7 +109,8 @@ class NodeProcess:
 
     def output(self):
         """Return what the child printed so far."""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors='replace')
 
 
@@ -146,7 +147,8 @@ def load_launch_module(path=None):
 
 
 def launch_wheels(params_file, log_dir, extra_params=None, env=None):
-    """Start the launch file's four wheels from ``params_file``; return {wheel: NodeProcess}.
+    """
+    Start the launch file's four wheels from ``params_file``; return {wheel: NodeProcess}.
 
     ``extra_params`` (dict) are appended as one more ``/**`` params file, as a launch
     ``parameters=[params_file, {...}]`` would.
@@ -222,6 +224,23 @@ class Peer:
             self.executor.spin_once(timeout_sec=0.05)
         return bool(predicate())
 
+    def publish_until(self, sends, predicate, timeout=20.0, interval=0.25):
+        """
+        Call every ``(publisher, msg)`` of ``sends`` each ``interval`` until ``predicate()``.
+
+        Discovery is asymmetric: this side may see a subscriber before the other side has
+        matched this publisher, so a single early message can be lost. Repeating until the
+        effect is seen makes the tests deterministic without guessing a delay.
+        """
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for publisher, msg in sends:
+                publisher.publish(msg)
+                self.spin_for(0.02)
+            if self.spin_until(predicate, interval):
+                return True
+        return bool(predicate())
+
     def wait_for_graph(self, publishers=(), topics=(), timeout=20.0):
         """Wait until each publisher has a subscriber and each collected topic a publisher."""
         def ready():
@@ -230,7 +249,8 @@ class Peer:
         return self.spin_until(ready, timeout)
 
     def set_parameters(self, node_name, values, timeout=15.0):
-        """Set parameters on ``node_name`` (full name) with rclpy's SetParameters client.
+        """
+        Set parameters on ``node_name`` (full name) with rclpy's SetParameters client.
 
         Returns the list of ``SetParametersResult`` (one per parameter, in order).
         """

@@ -10,11 +10,10 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from node_harness import diagnostic_statuses, Peer, start_node, status_level, temp_dir
 import pytest
-from rcl_interfaces.msg import ParameterDescriptor  # noqa: F401 - documents the service types
 from std_msgs.msg import Float64, Float64MultiArray
 
+from node_harness import diagnostic_statuses, Peer, start_node, status_level, temp_dir
 from tire_shell_ros.model import solve
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.outputs import PATCH_FIELDS, STATE_FIELDS
@@ -23,7 +22,8 @@ from tire_shell_ros.tire_file import load_tire
 NS = '/tn'
 NODE = f'{NS}/tire_shell_node'
 PRESSURE_PA = 165474.0
-STALE_TIMEOUT_S = 0.5
+# Long enough for the 1 s periodic status to arrive before the inputs go stale.
+STALE_TIMEOUT_S = 2.0
 
 
 class Wheel:
@@ -82,6 +82,11 @@ def wheel():
             publishers=[handles.speed, handles.deflection, handles.pressure],
             topics=[f'{NS}/tire_wrench', f'{NS}/tire_state', f'{NS}/patch_edges'], timeout=60.0)
         assert ready, f'node did not come up:\n{node.output()}'
+        # Prove the graph both ways once (discovery is asymmetric), then tests send once.
+        assert peer.publish_until(
+            [(handles.deflection, Float64(data=0.02)), (handles.speed, Float64(data=30.0))],
+            lambda: handles.wrenches and handles.patches and handles.states, 60.0), \
+            f'no output from the node:\n{node.output()}'
         yield handles
     finally:
         peer.close()

@@ -50,7 +50,8 @@ class Health:
 
 
 def status_array(stamp, name, hardware_id, level, message, values):
-    """Build a ``DiagnosticArray`` with one status.
+    """
+    Build a ``DiagnosticArray`` with one status.
 
     Parameters
     ----------

@@ -86,7 +86,8 @@ class OutputMessages:
         self.wrench.header.frame_id = frame_id
 
     def fill(self, result, stamp, extra_flags=0):
-        """Fill every message from a lookup ``result`` with header ``stamp``.
+        """
+        Fill every message from a lookup ``result`` with header ``stamp``.
 
         Parameters
         ----------

@@ -11,7 +11,11 @@ import dataclasses
 import pathlib
 
 from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 
 from tire_shell_ros.tire_file import resolve_tire_path, TireFileError
 
@@ -82,7 +86,7 @@ SPECS = (
     Spec('joint_state_topic', 'joint_states',
          'JointState topic in wheel_speed_source joint_state (relative, or /joint_states).',
          read_only=True),
-    Spec('wheel_joint', '', 'Name of this wheel\'s joint in the JointState messages.'),
+    Spec('wheel_joint', '', "Name of this wheel's joint in the JointState messages."),
     Spec('executor', 'single_threaded',
          'Executor main() spins the node with: single_threaded (rclpy default) or events '
          '(rclpy.experimental.EventsExecutor).',
@@ -122,7 +126,8 @@ class Config:
 
 
 def declare(node):
-    """Declare every parameter with its descriptor and return the typed ``Config``.
+    """
+    Declare every parameter with its descriptor and return the typed ``Config``.
 
     The on-set callback must be registered before this, so values from a parameter file pass
     :func:`validate` too. Raises rclpy's ``InvalidParameterValueException`` or
@@ -161,7 +166,8 @@ def _check_value(name, value):
 
 
 def validate(parameters, current=None):
-    """Judge a batch of parameter changes (only this node's own names).
+    """
+    Judge a batch of parameter changes (only this node's own names).
 
     Parameters
     ----------

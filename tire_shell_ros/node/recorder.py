@@ -25,7 +25,8 @@ def default_bag_name(namespace):
 
 
 def unique_bag_path(requested, namespace=''):
-    """Return a bag folder path that does not exist yet.
+    """
+    Return a bag folder path that does not exist yet.
 
     Parameters
     ----------

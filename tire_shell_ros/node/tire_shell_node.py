@@ -14,15 +14,18 @@ import sys
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
-    InvalidParameterTypeException, InvalidParameterValueException, ParameterException)
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -47,7 +50,8 @@ class StartupError(Exception):
 
 
 def load_table(config):
-    """Load the lookup table ``config`` asks for.
+    """
+    Load the lookup table ``config`` asks for.
 
     Parameters
     ----------
@@ -137,8 +141,10 @@ class TireShellNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         try:
             self._config = parameters.declare(self)
-        except (InvalidParameterValueException, InvalidParameterTypeException,
-                ParameterException) as exc:
+        except InvalidParameterTypeException as exc:
+            raise StartupError(f'bad parameter type: {exc} (in YAML a double needs a decimal '
+                               'point: 165474.0, not 165474)') from None
+        except (InvalidParameterValueException, ParameterException) as exc:
             raise StartupError(f'bad parameter: {exc}') from None
         config = self._config
         if config.wheel_speed_source == 'joint_state' and not config.wheel_joint:
@@ -378,7 +384,8 @@ class TireShellNode(Node):
             return None
         age_s = entry.age_s(now_ns)
         if age_s > self._config.stale_timeout:
-            self.health.set(name, ERROR, f'{topic} is stale ({age_s:.3g} s old, stale_timeout '
+            # No age in the text: a changing message would re-publish /diagnostics each time.
+            self.health.set(name, ERROR, f'{topic} is stale (older than stale_timeout '
                             f'{self._config.stale_timeout:g} s): no output until it is '
                             'fresh; check its publisher or raise stale_timeout')
             return None
@@ -399,7 +406,7 @@ class TireShellNode(Node):
         age_s = entry.age_s(now_ns)
         if age_s > self._config.stale_timeout:
             self.health.set('inflation_pressure', WARN,
-                            f'{topic} is stale ({age_s:.3g} s old): using the parameter '
+                            f'{topic} is stale (older than stale_timeout): using the parameter '
                             f'inflation_pressure {self._config.inflation_pressure:g} Pa, '
                             'outputs flagged stale_input')
             return self._config.inflation_pressure, _STALE
@@ -553,7 +560,8 @@ def make_executor(name):
 
 
 def spin(executor, name):
-    """Spin until shutdown.
+    """
+    Spin until shutdown.
 
     ``EventsExecutor.spin()`` in rclpy 7.1.6 never runs a callback here and ignores SIGINT, so
     the events executor is spun with ``spin_once``, which works and still returns on shutdown.
