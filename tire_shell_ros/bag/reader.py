@@ -160,7 +160,7 @@ class _FileScan:
                     self._definition(buf, opcode, body)
                 elif in_summary:
                     if opcode == rec.OP_FOOTER:
-                        self.finished = True
+                        self._footer(end)
                         break
                     if opcode == rec.OP_STATISTICS:
                         self._statistics(body)
@@ -183,7 +183,7 @@ class _FileScan:
                     self.data_end_seen = True
                     in_summary = True
                 elif opcode == rec.OP_FOOTER:
-                    self.finished = True
+                    self._footer(end)
                     break
             except (struct.error, UnicodeDecodeError) as exc:
                 self.problem = f'malformed record at byte {pos} (opcode {opcode:#x}): {exc}'
@@ -213,6 +213,13 @@ class _FileScan:
                 if opcode == rec.OP_SCHEMA or opcode == rec.OP_CHANNEL:
                     self._definition(records, opcode, pos + 9)
                 pos += 9 + length
+
+    def _footer(self, end):
+        # Finished means the footer and the closing magic are both there.
+        if self.buf[end:end + len(rec.MAGIC)] == rec.MAGIC:
+            self.finished = True
+        else:
+            self.problem = f'closing magic missing after the footer (byte {end})'
 
     def _definition(self, buf, opcode, body):
         if opcode == rec.OP_SCHEMA:
