@@ -17,7 +17,7 @@ import sys
 import time
 
 from tire_shell_ros.bag import BagError, BagReader
-from tire_shell_ros.ros.record import import_message_type
+from tire_shell_ros.ros.record import import_message_type, only_ros_args, strip_ros_args
 
 NODE_NAME = 'tire_shell_play'
 
@@ -160,11 +160,10 @@ def main(argv=None):
     """Entry point of ``tire_shell_play``."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import remove_ros_args
 
     if argv is None:
         argv = sys.argv
-    args = build_parser().parse_args(remove_ros_args(list(argv))[1:])
+    args = build_parser().parse_args(strip_ros_args(argv))
     if args.rate <= 0:
         print('tire_shell_play: error: --rate must be > 0', file=sys.stderr)
         return 2
@@ -177,7 +176,7 @@ def main(argv=None):
     for path, problem in reader.problems().items():
         print(f'tire_shell_play: note: {path} is unfinished ({problem}); playing what it holds',
               file=sys.stderr)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=only_ros_args(argv), signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     node = rclpy.create_node(NODE_NAME)

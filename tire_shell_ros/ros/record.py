@@ -41,6 +41,41 @@ def import_message_type(type_name):
         return None
 
 
+def strip_ros_args(argv):
+    """
+    Drop ``--ros-args ... [--]`` blocks from ``argv[1:]``, keeping ``OLD:=NEW`` tokens.
+
+    rclpy's ``remove_ros_args`` also drops bare ``a:=b`` tokens (the deprecated remap syntax),
+    which would swallow the value of ``tire_shell_play --remap OLD:=NEW``.
+    """
+    kept = []
+    inside = False
+    for token in list(argv)[1:]:
+        if token == '--ros-args':
+            inside = True
+        elif inside and token == '--':
+            inside = False
+        elif not inside:
+            kept.append(token)
+    return kept
+
+
+def only_ros_args(argv):
+    """``argv[0]`` plus the ``--ros-args ... [--]`` blocks: what rclpy.init should see."""
+    kept = list(argv)[:1]
+    inside = False
+    for token in list(argv)[1:]:
+        if token == '--ros-args':
+            inside = True
+            kept.append(token)
+        elif inside and token == '--':
+            inside = False
+            kept.append(token)
+        elif inside:
+            kept.append(token)
+    return kept
+
+
 def _duration_dict(duration):
     ns = int(duration.nanoseconds)
     if ns <= 0:
@@ -220,11 +255,10 @@ def main(argv=None):
     """Entry point of ``tire_shell_record``."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import remove_ros_args
 
     if argv is None:
         argv = sys.argv
-    args = build_parser().parse_args(remove_ros_args(list(argv))[1:])
+    args = build_parser().parse_args(strip_ros_args(argv))
     if not args.topics and not args.all:
         print('tire_shell_record: error: name topics to record, or --all', file=sys.stderr)
         return 2
@@ -239,7 +273,7 @@ def main(argv=None):
         return 2
     # Python's own signal handling (not rclpy's): SIGINT and SIGTERM both raise
     # KeyboardInterrupt in the take loop, which then finishes the bag.
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=only_ros_args(argv), signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     node = rclpy.create_node(NODE_NAME)
