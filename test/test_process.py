@@ -163,7 +163,8 @@ def test_rosbags_written_bag_is_processed_and_bad_inputs_are_not_published(tmp_p
     write_rosbags_input(tmp_path / 'in', deflections, speeds, times)
     summary = process_bag(tmp_path / 'in', tmp_path / 'out', table)
     assert summary['wheels'] == ['/w']
-    assert summary['skipped']['/w'] == {'no_deflection_yet': 0, 'invalid_input': 2}
+    assert summary['skipped']['/w'] == {'no_deflection_yet': 0, 'stale_deflection': 0,
+                                        'invalid_input': 2, 'no_solution': 0}
     from tire_shell_ros.bag import BagReader
     with BagReader(tmp_path / 'out') as reader:
         _t, states = reader.read_topic('/w/tire_state')
@@ -175,22 +176,31 @@ def test_rosbags_written_bag_is_processed_and_bad_inputs_are_not_published(tmp_p
     assert b'\x02' in levels        # the second with the invalid inputs is an ERROR
 
 
-def test_stale_deflection_is_flagged(tmp_path, table):
+def test_stale_inputs_follow_the_node(tmp_path, table):
+    """A stale deflection stops the output; a stale pressure gives way to the default, flagged."""
     times = 1_000_000_000 + np.arange(40) * 100_000_000       # 10 Hz for 4 s
     from tire_shell_ros.bag import BagWriter
     with BagWriter(tmp_path / 'in') as writer:
-        writer.add_topic('/w/wheel_speed', 'std_msgs/msg/Float64')
-        writer.add_topic('/w/deflection', 'std_msgs/msg/Float64')
-        writer.write_batch('/w/deflection', times[:1], encode_float64([0.02]))
-        writer.write_batch('/w/wheel_speed', times, encode_float64(np.full(40, 30.0)))
-    process_bag(tmp_path / 'in', tmp_path / 'out', table, ProcessOptions(stale_timeout=1.0))
+        for leaf in ('wheel_speed', 'deflection', 'inflation_pressure'):
+            writer.add_topic(f'/w/{leaf}', 'std_msgs/msg/Float64')
+        writer.write_batch('/w/deflection', times[:25], encode_float64(np.full(25, 0.02)))
+        writer.write_batch('/w/inflation_pressure', times[:1], encode_float64([2.5e5]))
+        writer.write_batch('/w/wheel_speed', times + 1, encode_float64(np.full(40, 30.0)))
+    summary = process_bag(tmp_path / 'in', tmp_path / 'out', table,
+                          ProcessOptions(stale_timeout=1.0))
+    # deflection ends at 2.4 s: outputs stop once it is older than 1 s (from 3.4 s + 1 ns)
+    assert summary['skipped']['/w'] == {'no_deflection_yet': 0, 'stale_deflection': 6,
+                                        'invalid_input': 0, 'no_solution': 0}
     from tire_shell_ros.bag import BagReader
     with BagReader(tmp_path / 'out') as reader:
         _t, states = reader.read_topic('/w/tire_state')
     labels, state = decode_multiarray(states)
     flags = state[:, labels.index('flags')].astype(np.int64)
+    pressure = state[:, labels.index('pressure_Pa')]
     stale = (flags & int(Flag.STALE_INPUT)) != 0
-    assert not stale[:11].any() and stale[11:].all()     # older than 1 s from the 12th on
+    assert not stale[:10].any() and stale[10:].all()     # pressure older than 1 s from 1.0 s
+    assert np.all(pressure[:10] == 2.5e5)
+    assert np.all(pressure[10:] == table.tire.inflation_pressure_Pa)
 
 
 def test_cli_refuses_to_overwrite_and_overwrites_when_asked(tmp_path, venv_bin, ros_env):

@@ -29,3 +29,8 @@ PATCH_FIELDS = (
     'x_fwd_m',     # ground position of the forward edge, +x [m]
     'x_aft_m',     # ground position of the aft edge, negative x [m]
 )
+
+# The fields an output needs finite: without them the node publishes nothing for that input
+# (and ``tire-shell process`` writes nothing), rather than NaN.
+REQUIRED_FINITE = ('load_N', 'drag_N', 'moment_Nm', 'theta_fwd', 'theta_aft', 'x_fwd_m',
+                   'x_aft_m')

@@ -7,15 +7,20 @@ default pressure from its first message on. Each wheel is processed in one vecto
 inputs in effect at every wheel-speed message (the node's ``on_input`` mode), one table lookup
 for all of them, one template-based CDR encoding per output topic, one batch write.
 
-The rules are the node's (``tire_shell_ros.node``), so the results equal a replay through it:
+The rules are the node's (``tire_shell_ros.node``, docs/readme_node.md), so the values equal a
+replay through it:
 
-- an output per wheel-speed message, stamped (header and log time) with that message's log time,
-  which is what the node's clock reads when a replay drives ``/clock``;
-- no output before the first deflection, nor for an invalid input (NaN/Inf, negative
-  deflection or pressure): the table's INPUT_INVALID;
-- a deflection or pressure older than ``stale_timeout_s`` is used, flagged STALE_INPUT;
+- an output per wheel-speed message, stamped (header and log time) with that message's log time
+  (a replay's ``/clock`` gives the node that time, to the clock's publishing period);
+- no output before the first deflection, for a non-finite wheel speed or deflection, a negative
+  deflection, a deflection older than ``stale_timeout`` (measured from the wheel-speed message),
+  a non-finite or non-positive pressure from the topic, or a point without a finite solution
+  (``outputs.REQUIRED_FINITE``);
+- a pressure message older than ``stale_timeout`` gives way to the ``inflation_pressure``
+  default, and the output is flagged STALE_INPUT;
 - inputs outside the table are clamped and flagged OUT_OF_TABLE (never extrapolated);
-- ``/diagnostics`` once a second per wheel, summarizing the flags seen in that second.
+- ``/diagnostics`` once a second per wheel, summarizing the flags and dropped inputs of that
+  second (the node publishes its own on change and at 1 Hz; their texts differ).
 """
 
 import dataclasses
@@ -33,7 +38,7 @@ from tire_shell_ros.bag.tire_messages import (
 )
 from tire_shell_ros.bag.writer import BagWriter
 from tire_shell_ros.model.flags import Flag, flag_names
-from tire_shell_ros.outputs import PATCH_FIELDS, STATE_FIELDS
+from tire_shell_ros.outputs import PATCH_FIELDS, REQUIRED_FINITE, STATE_FIELDS
 
 FLOAT64 = 'std_msgs/msg/Float64'
 WRENCH = 'geometry_msgs/msg/WrenchStamped'
@@ -81,7 +86,7 @@ def _latest(times_ns, event_ns):
 
 def wheel_outputs(table, speed, deflection, pressure, options):
     """
-    Compute one wheel's outputs from its input series.
+    Compute one wheel's outputs from its input series, by the node's rules (module docstring).
 
     Parameters
     ----------
@@ -97,40 +102,52 @@ def wheel_outputs(table, speed, deflection, pressure, options):
     Returns
     -------
     dict
-        ``stamps_ns`` of the published outputs and ``fields`` {name: array}, plus ``skipped``
-        (messages that gave no output) per reason.
+        ``stamps_ns`` of the published outputs and ``fields`` {name: array}; ``all_stamps_ns``
+        of every wheel-speed message and ``skipped``, the messages that gave no output, per
+        reason.
 
     """
     t_speed, omega = speed
     t_defl, defl = deflection
+    stale_ns = int(round(options.stale_timeout * SECOND_NS))
     i_defl = _latest(t_defl, t_speed)
     has_defl = i_defl >= 0
     H = np.where(has_defl, defl[np.maximum(i_defl, 0)], np.nan)
-    age = np.where(has_defl, t_speed - t_defl[np.maximum(i_defl, 0)], 0)
+    defl_stale = has_defl & (t_speed - t_defl[np.maximum(i_defl, 0)] > stale_ns)
     default_p = (options.inflation_pressure if np.isfinite(options.inflation_pressure)
                  else table.tire.inflation_pressure_Pa)
     p0 = np.full(t_speed.shape, float(default_p))
+    extra = np.zeros(t_speed.shape, dtype=np.int64)
+    bad_pressure = np.zeros(t_speed.shape, dtype=bool)
     if pressure is not None and len(pressure[0]):
         t_p, values = pressure
         i_p = _latest(t_p, t_speed)
-        use = i_p >= 0
-        p0 = np.where(use, values[np.maximum(i_p, 0)], p0)
-        age = np.maximum(age, np.where(use, t_speed - t_p[np.maximum(i_p, 0)], 0))
+        fresh = (i_p >= 0) & (t_speed - t_p[np.maximum(i_p, 0)] <= stale_ns)
+        stale = (i_p >= 0) & ~fresh
+        topic_p = values[np.maximum(i_p, 0)]
+        p0 = np.where(fresh, topic_p, p0)
+        extra = np.where(stale, int(Flag.STALE_INPUT), 0)
+        bad_pressure = fresh & ~(np.isfinite(topic_p) & (topic_p > 0.0))
+    bad_input = ~np.isfinite(omega) | ~np.isfinite(H) | (H < 0.0) | bad_pressure
     result = table.lookup(omega, H, p0)
-    flags = np.asarray(result['flags'], dtype=np.int64)
-    stale = age > int(round(options.stale_timeout * SECOND_NS))
-    flags = flags | np.where(stale, int(Flag.STALE_INPUT), 0)
-    invalid = (flags & int(Flag.INPUT_INVALID)) != 0
-    publish = has_defl & ~invalid
+    flags = np.asarray(result['flags'], dtype=np.int64) | extra
+    solved = np.ones(t_speed.shape, dtype=bool)
+    for name in REQUIRED_FINITE:
+        solved &= np.isfinite(np.asarray(result[name], dtype=float))
+    publish = has_defl & ~defl_stale & ~bad_input & solved
     fields = {name: np.asarray(result[name], dtype=float)[publish] for name in result}
     fields['flags'] = flags[publish]
     return {
         'stamps_ns': t_speed[publish],
         'fields': fields,
-        'all_flags': flags,
         'all_stamps_ns': t_speed,
-        'skipped': {'no_deflection_yet': int(np.count_nonzero(~has_defl)),
-                    'invalid_input': int(np.count_nonzero(has_defl & invalid))},
+        'skipped': {
+            'no_deflection_yet': int(np.count_nonzero(~has_defl)),
+            'stale_deflection': int(np.count_nonzero(has_defl & defl_stale)),
+            'invalid_input': int(np.count_nonzero(has_defl & ~defl_stale & bad_input)),
+            'no_solution': int(np.count_nonzero(has_defl & ~defl_stale & ~bad_input
+                                                & ~solved)),
+        },
     }
 
 
