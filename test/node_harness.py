@@ -146,17 +146,17 @@ def load_launch_module(path=None):
     return module
 
 
-def launch_wheels(params_file, log_dir, extra_params=None, env=None):
+def launch_wheels(params_file, log_dir, extra_params=None, env=None, wheels=None):
     """
     Start the launch file's four wheels from ``params_file``; return {wheel: NodeProcess}.
 
     ``extra_params`` (dict) are appended as one more ``/**`` params file, as a launch
-    ``parameters=[params_file, {...}]`` would.
+    ``parameters=[params_file, {...}]`` would. ``wheels`` picks a subset of the launch file's.
     """
     module = load_launch_module()
     extra_file = write_params_file(log_dir, extra_params) if extra_params else None
     processes = {}
-    for settings in module.wheel_node_settings(str(params_file)):
+    for settings in module.wheel_node_settings(str(params_file), wheels or module.WHEELS):
         args = module.ros_arguments(settings)
         if extra_file is not None:
             args += ['--params-file', str(extra_file)]

@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import rclpy
@@ -183,6 +184,13 @@ class TireShellNode(Node):
         self.pressure_sub = self.create_subscription(
             Float64, 'inflation_pressure', self.on_inflation_pressure, qos)
 
+        # Resolved names, looked up once: rclpy's topic_name property calls into rcl each time.
+        self.topics = {'wheel_speed': self.speed_sub.topic_name,
+                       'deflection': self.deflection_sub.topic_name,
+                       'inflation_pressure': self.pressure_sub.topic_name,
+                       'tire_wrench': self.wrench_pub.topic_name,
+                       'patch_edges': self.patch_pub.topic_name,
+                       'tire_state': self.state_pub.topic_name}
         self.status_name = f'{NODE_NAME}: {self.get_fully_qualified_name()}'
         self._last_status = None
         self._last_status_wall = 0.0
@@ -192,6 +200,7 @@ class TireShellNode(Node):
         self.diagnostics_timer = self.create_timer(
             _MIN_CHANGE_INTERVAL_S, self.on_diagnostics_timer,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._subscribed = (True, True, True)
         self.publish_timer = None
         self._apply_publish_mode(config)
         self.recorder = None
@@ -224,8 +233,7 @@ class TireShellNode(Node):
                                                    self.on_publish_timer)
 
     def _waiting_text(self, name):
-        topic = {'wheel_speed': self.speed_sub.topic_name,
-                 'deflection': self.deflection_sub.topic_name}[name]
+        topic = self.topics[name]
         kind = ('sensor_msgs/JointState' if name == 'wheel_speed'
                 and self._config.wheel_speed_source == 'joint_state' else 'std_msgs/Float64')
         return f'no message on {topic} yet: publish {kind} there (or remap the topic)'
@@ -320,14 +328,16 @@ class TireShellNode(Node):
     def on_wheel_speed(self, msg):
         """Take a wheel speed Ω [rad/s] (std_msgs/Float64); publish in mode on_input."""
         now_ns = self._now_ns()
-        self._record(self.speed_sub.topic_name, msg, now_ns)
+        if self.recorder is not None:
+            self._record(self.topics['wheel_speed'], msg, now_ns)
         self._take_speed(msg.data, now_ns, None)
 
     @guarded('joint_state')
     def on_joint_state(self, msg):
         """Take the wheel joint's velocity [rad/s] from a JointState, keeping its stamp."""
         now_ns = self._now_ns()
-        self._record(self.speed_sub.topic_name, msg, now_ns)
+        if self.recorder is not None:
+            self._record(self.topics['wheel_speed'], msg, now_ns)
         joint = self._config.wheel_joint
         try:
             index = msg.name.index(joint)
@@ -335,7 +345,7 @@ class TireShellNode(Node):
         except (ValueError, IndexError):
             self.rejected += 1
             self.health.set('wheel_speed', ERROR,
-                            f'joint {joint!r} has no velocity in {self.speed_sub.topic_name} '
+                            f'joint {joint!r} has no velocity in {self.topics["wheel_speed"]} '
                             f'(joints: {", ".join(msg.name[:8]) or "none"}): set wheel_joint '
                             'to one of them')
             self.publish_diagnostics()
@@ -354,14 +364,16 @@ class TireShellNode(Node):
     def on_deflection(self, msg):
         """Take a deflection H [m] (std_msgs/Float64, compression positive)."""
         now_ns = self._now_ns()
-        self._record(self.deflection_sub.topic_name, msg, now_ns)
+        if self.recorder is not None:
+            self._record(self.topics['deflection'], msg, now_ns)
         self.inputs['deflection'].update(float(msg.data), now_ns)
 
     @guarded('inflation_pressure')
     def on_inflation_pressure(self, msg):
         """Take an inflation pressure p0 [Pa]; it replaces the parameter while fresh."""
         now_ns = self._now_ns()
-        self._record(self.pressure_sub.topic_name, msg, now_ns)
+        if self.recorder is not None:
+            self._record(self.topics['inflation_pressure'], msg, now_ns)
         self.inputs['inflation_pressure'].update(float(msg.data), now_ns)
 
     @guarded('publish_timer')
@@ -399,10 +411,10 @@ class TireShellNode(Node):
     def _pressure(self, now_ns):
         """Return (pressure [Pa] or None, extra flags) from the topic while fresh, else param."""
         entry = self.inputs['inflation_pressure']
-        topic = self.pressure_sub.topic_name
         if entry.value is None:
             return self._config.inflation_pressure, 0
         value = entry.value
+        topic = self.topics['inflation_pressure']
         age_s = entry.age_s(now_ns)
         if age_s > self._config.stale_timeout:
             self.health.set('inflation_pressure', WARN,
@@ -419,8 +431,8 @@ class TireShellNode(Node):
 
     def evaluate(self, now_ns):
         """Look the latest inputs up; return ``(result, extra_flags)`` or None for no output."""
-        omega = self._check_input('wheel_speed', now_ns, self.speed_sub.topic_name)
-        deflection = self._check_input('deflection', now_ns, self.deflection_sub.topic_name)
+        omega = self._check_input('wheel_speed', now_ns, self.topics['wheel_speed'])
+        deflection = self._check_input('deflection', now_ns, self.topics['deflection'])
         pressure, extra = self._pressure(now_ns)
         if omega is None or deflection is None or pressure is None:
             return None
@@ -461,18 +473,24 @@ class TireShellNode(Node):
             return
         result, extra = evaluated
         if stamp is None:
-            stamp = self.get_clock().now().to_msg()
+            sec, nanosec = divmod(now_ns, 1_000_000_000)
+            stamp = Time(sec=sec, nanosec=nanosec)
         outputs = self.outputs
         outputs.fill(result, stamp, extra)
-        self.wrench_pub.publish(outputs.wrench)
-        self.patch_pub.publish(outputs.patch_edges)
-        self.state_pub.publish(outputs.tire_state)
+        # An output nobody subscribes to is not serialized (counts refresh at 10 Hz).
+        subscribed = self._subscribed
+        if subscribed[0]:
+            self.wrench_pub.publish(outputs.wrench)
+        if subscribed[1]:
+            self.patch_pub.publish(outputs.patch_edges)
+        if subscribed[2]:
+            self.state_pub.publish(outputs.tire_state)
         self.published += 1
         self.last_result = result
         if self.recorder is not None:
-            self._record(self.wrench_pub.topic_name, outputs.wrench, now_ns)
-            self._record(self.patch_pub.topic_name, outputs.patch_edges, now_ns)
-            self._record(self.state_pub.topic_name, outputs.tire_state, now_ns)
+            self._record(self.topics['tire_wrench'], outputs.wrench, now_ns)
+            self._record(self.topics['patch_edges'], outputs.patch_edges, now_ns)
+            self._record(self.topics['tire_state'], outputs.tire_state, now_ns)
         self.publish_diagnostics()
 
     # ------------------------------------------------------------ diagnostics
@@ -529,9 +547,11 @@ class TireShellNode(Node):
     def on_diagnostics_timer(self):
         """Publish /diagnostics every diagnostics_period, and pending state changes sooner."""
         now_ns = self._now_ns()
+        self._subscribed = tuple(pub.get_subscription_count() > 0 for pub in (
+            self.wrench_pub, self.patch_pub, self.state_pub))
         # Staleness shows even when no wheel-speed message arrives to trigger an evaluation.
-        for name, topic in (('wheel_speed', self.speed_sub.topic_name),
-                            ('deflection', self.deflection_sub.topic_name)):
+        for name in ('wheel_speed', 'deflection'):
+            topic = self.topics[name]
             entry = self.inputs[name]
             if (entry.value is not None
                     and entry.age_s(now_ns) > self._config.stale_timeout):
