@@ -129,6 +129,18 @@ def test_play_topics_remap_and_start_offset(listener, small_bag, venv_bin, ros_e
     assert listener.received['/play/b'] == []
 
 
+def test_play_sample_drive_tail(listener, venv_bin, ros_env, source_root):
+    from std_msgs.msg import Float64
+    listener.listen('/fl/deflection', Float64)
+    result = play(venv_bin, ros_env, source_root / 'bags' / 'sample_drive', '--topics',
+                  '/fl/deflection', '--start-offset', '58', '--rate', '2',
+                  '--wait-for-subscribers', '10')
+    assert result.returncode == 0, result.stderr
+    assert listener.wait_for('/fl/deflection', 400) == 400  # the last 2 s at 200 Hz
+    values = [m.data for _t, m in listener.received['/fl/deflection']]
+    assert all(0.015 < v < 0.03 for v in values)
+
+
 def test_play_publishes_clock(listener, small_bag, venv_bin, ros_env):
     from rosgraph_msgs.msg import Clock
     listener.listen('/clock', Clock, depth=100)
