@@ -1,0 +1,309 @@
+"""
+Serve the tire topics live to Foxglove over its WebSocket protocol (``foxglove.sdk.v1``).
+
+``tire_shell_monitor`` is an rclpy node that subscribes to the tire topics in the ROS graph and
+forwards every message, as the raw CDR bytes DDS delivered, to a ``foxglove-sdk`` WebSocket
+server. Each Foxglove channel carries the ROS topic name, message encoding ``cdr`` and a
+``ros2msg`` schema (the ``.msg`` text followed by its dependencies, as rosbag2 writes into MCAP),
+so Foxglove decodes the messages itself and plots any field by name, exactly as it does for the
+recorded bags: one layout works live and on a bag.
+
+Why raw CDR rather than JSON: the monitor never deserializes (``raw=True`` subscriptions), so its
+cost per message is one copy into the server's queue whatever the message type, and the bytes a
+client receives are bit-identical to what the publisher sent (no float formatting, NaN survives).
+
+Parameters (read-only, set at start-up with ``--ros-args -p name:=value``): ``port``, ``host``,
+``topics``, ``discovery_period``, ``qos_depth``; see ``docs/readme_monitor.md``.
+"""
+
+import functools
+import importlib
+import os
+import pathlib
+import re
+import sys
+
+import foxglove
+from foxglove import Channel, Context, Schema
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+NODE_NAME = 'tire_shell_monitor'
+SERVER_NAME = 'tire_shell_ros'
+
+# Last name of every topic the tire node reads or writes (DESIGN.md, "ROS interface").
+TIRE_TOPIC_BASENAMES = frozenset((
+    'tire_wrench', 'patch_edges', 'tire_state', 'wheel_speed', 'deflection', 'inflation_pressure',
+))
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+# rosbag2's separator between a schema and each of its dependencies (MCAP ros2msg profile).
+_SCHEMA_SEPARATOR = '=' * 80
+_PRIMITIVE_TYPES = frozenset((
+    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16', 'int32',
+    'uint32', 'int64', 'uint64', 'string', 'wstring',
+))
+
+
+class MonitorError(Exception):
+    """A user error (bad parameter, port in use): printed as one line, no traceback."""
+
+
+def is_tire_topic(topic):
+    """
+    Return True for the topics the monitor serves when ``topics`` is empty.
+
+    Parameters
+    ----------
+    topic : str
+        Fully qualified ROS topic name, e.g. ``/fl/tire_wrench``.
+
+    """
+    return topic == DIAGNOSTICS_TOPIC or topic.rsplit('/', 1)[-1] in TIRE_TOPIC_BASENAMES
+
+
+def message_class(type_name):
+    """
+    Import the Python class of a ROS message type.
+
+    Parameters
+    ----------
+    type_name : str
+        ``pkg/msg/Type`` as the graph reports it.
+
+    """
+    package, kind, name = _split_type(type_name)
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+def _split_type(type_name):
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f'not a ROS message type name: {type_name!r}')
+    return parts
+
+
+def _msg_file(package, name):
+    """Find ``share/<package>/msg/<name>.msg`` in the ament index, then next to the venv."""
+    roots = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        roots.append(pathlib.Path(get_package_share_directory(package)))
+    except Exception:  # noqa: BLE001 - package not in the ament index: try the prefix below
+        pass
+    roots.append(pathlib.Path(sys.prefix) / 'share' / package)
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            roots.append(pathlib.Path(prefix) / 'share' / package)
+    for root in roots:
+        path = root / 'msg' / f'{name}.msg'
+        if path.is_file():
+            return path
+    raise FileNotFoundError(f'no {package}/msg/{name}.msg under {[str(r) for r in roots]}')
+
+
+def _field_types(text, package):
+    """Yield the non-primitive field types of a ``.msg`` text as ``pkg/Type``, in order."""
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line:
+            continue
+        tokens = line.split()
+        if len(tokens) < 2 or '=' in tokens[1] or (len(tokens) > 2 and tokens[2].startswith('=')):
+            continue  # a constant ('uint8 OK=0', 'int8 A = 1') has no dependency
+        base = re.sub(r'(\[[^\]]*\]|<=\d+)$', '', tokens[0])
+        base = re.sub(r'<=\d+$', '', base)
+        if base in _PRIMITIVE_TYPES:
+            continue
+        yield base if '/' in base else f'{package}/{base}'
+
+
+def _schema_text_from_share(type_name):
+    """
+    Assemble the rosbag2 ``ros2msg`` schema text from the installed ``.msg`` files.
+
+    The root definition comes first; then every dependency, depth first in order of first
+    use, each after a line of 80 ``=`` and ``MSG: pkg/Type``.
+    """
+    package, _kind, name = _split_type(type_name)
+    root = _msg_file(package, name).read_text(encoding='utf-8')
+    parts = [root.rstrip('\n')]
+    seen = set()
+
+    def add_dependencies(text, text_package):
+        for dep in _field_types(text, text_package):
+            if dep in seen:
+                continue
+            seen.add(dep)
+            dep_package, dep_name = dep.split('/')
+            dep_text = _msg_file(dep_package, dep_name).read_text(encoding='utf-8')
+            parts.append(f'{_SCHEMA_SEPARATOR}\nMSG: {dep}\n{dep_text.rstrip(chr(10))}')
+            add_dependencies(dep_text, dep_package)
+
+    add_dependencies(root, package)
+    return '\n'.join(parts) + '\n'
+
+
+def schema_text(type_name):
+    """
+    Return the ``ros2msg`` schema text of a message type (the bag layer's, when it has one).
+
+    Parameters
+    ----------
+    type_name : str
+        ``pkg/msg/Type``.
+
+    """
+    try:
+        from tire_shell_ros.bag import ros_schema_text
+    except ImportError:  # the bag layer does not offer it (yet): read the .msg files here
+        return _schema_text_from_share(type_name)
+    return ros_schema_text(type_name)
+
+
+class TireMonitor(Node):
+    """Forward tire topics, raw CDR, to a Foxglove WebSocket server this node owns."""
+
+    def __init__(self, **node_kwargs):
+        """Declare the parameters, start the server and the topic discovery timer."""
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.port = self.declare_parameter('port', 8765, ParameterDescriptor(
+            description='TCP port of the Foxglove WebSocket server; 0 picks a free port',
+            integer_range=[IntegerRange(from_value=0, to_value=65535, step=1)],
+            read_only=True)).value
+        self.host = self.declare_parameter('host', '127.0.0.1', ParameterDescriptor(
+            description='Address to bind; 127.0.0.1 (loopback) unless you mean to share it',
+            read_only=True)).value
+        topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description='Topics to serve; empty: every tire topic (tire_wrench, patch_edges, '
+                        'tire_state, wheel_speed, deflection, inflation_pressure, /diagnostics)',
+            read_only=True)).value
+        discovery_period_s = self.declare_parameter('discovery_period', 1.0, ParameterDescriptor(
+            description='Seconds between looks at the graph for new topics',
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)],
+            read_only=True)).value
+        qos_depth = self.declare_parameter('qos_depth', 10, ParameterDescriptor(
+            description='Queue depth of each (best effort) subscription',
+            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)],
+            read_only=True)).value
+
+        self._wanted = None
+        if topics:
+            try:
+                self._wanted = {self.resolve_topic_name(t) for t in topics if t}
+            except Exception as err:  # noqa: BLE001 - rclpy raises several name errors
+                raise MonitorError(f'parameter topics: {err}') from err
+        # Best effort matches both reliable and best-effort publishers, and a slow viewer then
+        # costs dropped samples instead of back pressure on the tire node.
+        self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_depth,
+                               reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+        self._fox_context = Context()  # not _context: rclpy's Node owns that name
+        self._topic_channels = {}      # topic -> foxglove Channel
+        self._topic_subscriptions = {}  # topic -> rclpy Subscription
+        self._topic_counts = {}        # topic -> messages forwarded
+        self._skipped = set()    # topics reported once as unusable
+        try:
+            self._server = foxglove.start_server(
+                name=SERVER_NAME, host=self.host, port=self.port, context=self._fox_context)
+        except RuntimeError as err:
+            raise MonitorError(
+                f'cannot serve on host {self.host!r} port {self.port} (parameters host, port): '
+                f'{err}') from err
+        try:
+            self.port = self._server.port
+            self.get_logger().info(f'serving Foxglove WebSocket on ws://{self.host}:{self.port}')
+            self.discover()
+            self._timer = self.create_timer(discovery_period_s, self.discover)
+        except BaseException:
+            self.close()  # the caller never gets the node, so it cannot stop the server
+            raise
+
+    @property
+    def served_topics(self):
+        """Topics with a Foxglove channel, sorted."""
+        return sorted(self._topic_channels)
+
+    def message_counts(self):
+        """Return a copy of the number of messages forwarded per topic."""
+        return dict(self._topic_counts)
+
+    def discover(self):
+        """Subscribe to every wanted topic the graph shows and the monitor does not serve yet."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._topic_channels or topic in self._skipped:
+                continue
+            if not (topic in self._wanted if self._wanted is not None else is_tire_topic(topic)):
+                continue
+            if len(types) != 1:
+                self._skip(topic, f'it has {len(types)} types {types}; one is needed')
+                continue
+            self._serve(topic, types[0])
+
+    def _skip(self, topic, reason):
+        self._skipped.add(topic)
+        self.get_logger().warning(f'not serving {topic}: {reason}')
+
+    def _serve(self, topic, type_name):
+        try:
+            msg_type = message_class(type_name)
+            schema = Schema(name=type_name, encoding='ros2msg',
+                            data=schema_text(type_name).encode('utf-8'))
+        except (ImportError, AttributeError, OSError, ValueError) as err:
+            self._skip(topic, f'type {type_name} is not installed here ({err})')
+            return
+        channel = Channel(topic, schema=schema, message_encoding='cdr', context=self._fox_context,
+                          metadata={'ros_type': type_name})
+        self._topic_channels[topic] = channel
+        self._topic_counts[topic] = 0
+        self._topic_subscriptions[topic] = self.create_subscription(
+            msg_type, topic, functools.partial(self.on_message, topic, channel), self._qos,
+            raw=True)
+        self.get_logger().info(f'serving {topic} [{type_name}]')
+
+    def on_message(self, topic, channel, data):
+        """Forward one serialized message, stamped with its receive time [ns]."""
+        channel.log(data, log_time=self.get_clock().now().nanoseconds)
+        self._topic_counts[topic] += 1
+
+    def close(self):
+        """Stop the WebSocket server (idempotent); clients see the connection close."""
+        server, self._server = getattr(self, '_server', None), None
+        if server is not None:
+            server.stop()
+            counts = ', '.join(f'{t}: {n}' for t, n in sorted(self._topic_counts.items()))
+            self.get_logger().info(f'server stopped; messages forwarded: {{{counts}}}')
+
+    def destroy_node(self):
+        """Stop the server, then destroy the node."""
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the monitor until SIGINT or SIGTERM; return the process exit code."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TireMonitor()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except MonitorError as err:
+        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
