@@ -1,0 +1,270 @@
+"""
+The demo: the sample drive replayed through four nodes, recorded, summarized and plotted.
+
+1. build (or load from the cache) the default lookup table;
+2. start the four wheels the way ``launch/tire_shell.launch.py`` does (its
+   ``wheel_node_settings``), on simulated time;
+3. start ``tire_shell_record`` on every input and output topic;
+4. replay ``bags/sample_drive`` with ``tire_shell_play --clock``;
+5. stop everything with SIGINT (bags are finished on the way out);
+6. compare with ``tire-shell process`` of the same bag, print a summary, write a plot.
+
+Every child gets loopback-only DDS and the caller's ROS_DOMAIN_ID.
+"""
+
+import datetime
+import importlib.util
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import yaml
+
+from tire_shell_ros import paths
+from tire_shell_ros.bag.process import process_bag, ProcessOptions
+from tire_shell_ros.bag.reader import BagReader
+from tire_shell_ros.bag.tire_messages import decode_multiarray
+from tire_shell_ros.outputs import STATE_FIELDS
+from tire_shell_ros.plots.bag_series import read_bag_series
+from tire_shell_ros.plots.render_bag import render_bag
+from tire_shell_ros.table import default_table
+
+INPUTS = ('wheel_speed', 'deflection')
+OUTPUTS = ('tire_wrench', 'patch_edges', 'tire_state')
+
+
+class DemoError(Exception):
+    """A demo step failed (names the step and where its log is)."""
+
+
+def script(name):
+    """Return an installed console script: next to this interpreter, else on PATH."""
+    here = pathlib.Path(sys.executable).parent / name
+    if here.exists():
+        return str(here)
+    found = shutil.which(name)
+    if not found:
+        raise DemoError(f'{name} is not installed (run scripts/setup_venv.sh)')
+    return found
+
+
+def child_env():
+    """Return the children's environment: loopback DDS, our domain, unbuffered output."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('ROS_DOMAIN_ID', '42')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def load_launch_module():
+    """Import the installed launch file (it imports ``launch`` only to generate)."""
+    path = paths.share_dir() / 'launch' / 'tire_shell.launch.py'
+    spec = importlib.util.spec_from_file_location('tire_shell_launch', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+class Child:
+    """A child process whose output goes to a log file."""
+
+    def __init__(self, name, command, log_dir):
+        self.name = name
+        self.log_path = pathlib.Path(log_dir) / f'{name}.log'
+        self._log = open(self.log_path, 'wb')
+        self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
+                                        env=child_env())
+
+    def stop(self, timeout=20.0):
+        """SIGINT, then SIGKILL after ``timeout``; return the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(5)
+        self._log.close()
+        return self.process.returncode
+
+    def tail(self, lines=8):
+        """Return the last lines of the log."""
+        text = self.log_path.read_text(errors='replace').splitlines()
+        return '\n'.join(text[-lines:])
+
+
+def _wait_for_graph(topics, timeout_s, want_subscribers=False):
+    """Wait until every topic has a publisher (or a subscriber); False on timeout."""
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context, args=[])
+    node = rclpy.create_node('tire_shell_demo_probe', context=context)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if want_subscribers:
+                ready = all(node.count_subscribers(t) > 0 for t in topics)
+            else:
+                ready = all(node.count_publishers(t) > 0 for t in topics)
+            if ready:
+                return True
+            time.sleep(0.2)
+        return False
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def _state_series(bag, topic):
+    with BagReader(bag) as reader:
+        if topic not in reader.topics:
+            return np.zeros((0, len(STATE_FIELDS)))
+        _times, datas = reader.read_topic(topic)
+    return decode_multiarray(datas, where=topic)[1]
+
+
+def _compare(live, reference):
+    """
+    Match each live output to the offline output computed from the same inputs.
+
+    Outputs carry the inputs they used (Ω, H, p0 in tire_state), so a live output and an
+    offline one with equal inputs must be equal, bit for bit, if the node and ``process``
+    follow the same rules. Live outputs with no offline twin used another deflection than the
+    bag's order gives (DDS delivered the two topics in another order).
+    """
+    keys = [STATE_FIELDS.index(f) for f in ('omega_rad_s', 'deflection_m', 'pressure_Pa')]
+    load, drag = STATE_FIELDS.index('load_N'), STATE_FIELDS.index('drag_N')
+    offline = {tuple(row[keys]): row for row in reference}
+    twins = [(row, offline.get(tuple(row[keys]))) for row in live]
+    matched = [(a, b) for a, b in twins if b is not None]
+    identical = sum(1 for a, b in matched if np.array_equal(a, b, equal_nan=True))
+    return {
+        'outputs': len(live), 'offline_outputs': len(reference),
+        'matched': len(matched), 'identical': identical,
+        'load_N_range': (float(np.min(live[:, load])), float(np.max(live[:, load])))
+        if len(live) else (float('nan'), float('nan')),
+        'max_drag_N': float(np.max(live[:, drag])) if len(live) else float('nan'),
+    }
+
+
+def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
+             bag=None, say=print):
+    """
+    Run the demo into a new folder under ``out_dir``; return the summary dict.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Parent folder; each run gets its own time-stamped sub-folder (never overwritten).
+    tire, loss_law : str
+        What the nodes and the offline comparison use.
+    rate : float
+        Replay speed factor.
+    bag : path-like, optional
+        Input bag (default the installed ``bags/sample_drive``).
+    say : callable
+        Progress output, one line at a time.
+
+    """
+    bag = pathlib.Path(bag or paths.share_dir() / 'bags' / 'sample_drive')
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+    run_dir = pathlib.Path(out_dir) / f'run_{stamp}'
+    run_dir.mkdir(parents=True, exist_ok=False)
+    summary = {'run_dir': str(run_dir)}
+
+    start = time.perf_counter()
+    table = default_table(tire, loss_law, progress=lambda m: say(f'  table: {m}'))
+    summary['table_s'] = time.perf_counter() - start
+    say(f'1/6 lookup table {tire} {loss_law}: ready in {summary["table_s"]:.2f} s '
+        f'({table.path})')
+
+    launch = load_launch_module()
+    params_file = paths.config_dir() / 'params.yaml'
+    extra = run_dir / 'demo_params.yaml'
+    extra.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'use_sim_time': True, 'tire': tire, 'loss_law': loss_law,
+        'table_path': str(table.path or '')}}}))
+    with BagReader(bag) as reader:
+        wheels = sorted({t.rpartition('/')[0].strip('/') for t in reader.topics
+                         if t.endswith('/wheel_speed')})
+        input_count = reader.message_count
+    children = []
+    try:
+        for settings in launch.wheel_node_settings(str(params_file), wheels):
+            args = launch.ros_arguments(settings) + ['--params-file', str(extra)]
+            children.append(Child(f'node_{settings["namespace"]}',
+                                  [script(settings['executable'])] + args, run_dir))
+        outputs = [f'/{w}/{leaf}' for w in wheels for leaf in OUTPUTS]
+        if not _wait_for_graph(outputs, 60.0):
+            raise DemoError('the nodes did not come up in 60 s; logs: '
+                            + ', '.join(str(c.log_path) for c in children))
+        say(f'2/6 started {len(wheels)} tire_shell_node wheels ({", ".join(wheels)}), '
+            'use_sim_time')
+        recorded = run_dir / 'replay'
+        topics = [f'/{w}/{leaf}' for w in wheels for leaf in INPUTS + OUTPUTS]
+        recorder = Child('record', [script('tire_shell_record'), '-o', str(recorded),
+                                    '--qos-depth', '2000'] + topics, run_dir)
+        children.append(recorder)
+        if not _wait_for_graph(topics, 60.0, want_subscribers=True):
+            raise DemoError(f'the recorder did not subscribe in 60 s: {recorder.log_path}')
+        say(f'3/6 recording {len(topics)} topics to {recorded}')
+        player = Child('play', [script('tire_shell_play'), str(bag), '--clock',
+                                '--rate', f'{rate:g}', '--wait-for-subscribers', '60',
+                                '--delay', '1.0'], run_dir)
+        say(f'4/6 replaying {bag.name} ({input_count} messages) at {rate:g}x ...')
+        start = time.perf_counter()
+        code = player.process.wait()
+        summary['replay_s'] = time.perf_counter() - start
+        player.stop()
+        if code != 0:
+            raise DemoError(f'tire_shell_play exited {code}:\n{player.tail()}')
+        time.sleep(1.0)     # let the last outputs reach the recorder
+    finally:
+        for child in reversed(children):
+            child.stop()
+    say(f'5/6 replay done in {summary["replay_s"]:.1f} s; nodes and recorder stopped')
+
+    offline = run_dir / 'offline'
+    shared = yaml.safe_load(params_file.read_text()).get('/**', {}).get('ros__parameters', {})
+    process_bag(bag, offline, table, ProcessOptions(
+        inflation_pressure=float(shared.get('inflation_pressure', float('nan'))),
+        stale_timeout=float(shared.get('stale_timeout', 0.5))))
+    per_wheel = {}
+    with BagReader(recorded) as reader:
+        counts = {t: i.message_count for t, i in reader.topics.items()}
+    for wheel in wheels:
+        live = _state_series(recorded, f'/{wheel}/tire_state')
+        reference = _state_series(offline, f'/{wheel}/tire_state')
+        per_wheel[wheel] = _compare(live, reference)
+        per_wheel[wheel]['inputs'] = counts.get(f'/{wheel}/wheel_speed', 0)
+    summary['wheels'] = per_wheel
+    plot = run_dir / 'drive.png'
+    render_bag(read_bag_series(recorded), plot, title=f'{bag.name} replayed through '
+               f'tire_shell_node ({tire}, {loss_law})')
+    summary['plot'] = str(plot)
+    summary['bag'] = str(recorded)
+    say(f'6/6 plot written: {plot}')
+    return summary
+
+
+def print_summary(summary, say=print):
+    """Print the per-wheel table of a demo summary."""
+    say('')
+    say(f'{"wheel":<6}{"inputs":>8}{"outputs":>9}{"offline":>9}{"load N (min..max)":>20}'
+        f'{"max drag N":>12}{"matched":>9}{"identical":>11}')
+    for wheel, row in summary['wheels'].items():
+        low, high = row['load_N_range']
+        say(f'{wheel:<6}{row["inputs"]:>8}{row["outputs"]:>9}{row["offline_outputs"]:>9}'
+            f'{low:>9.0f}..{high:<9.0f}{row["max_drag_N"]:>12.1f}{row["matched"]:>9}'
+            f'{row["identical"]:>11}')
+    say('inputs, outputs: wheel_speed and tire_state messages recorded live; offline: '
+        'tire-shell process of the same bag')
+    say('matched: live outputs whose inputs (Ω, H, p0) an offline output has; identical: of '
+        'those, equal in every field')
+    say(f'\nrecorded bag: {summary["bag"]}\nplot:         {summary["plot"]}')
