@@ -30,7 +30,8 @@ sys.path.insert(0, str(HERE.parent / 'test'))
 EXECUTORS = ('single_threaded', 'events')
 
 
-def run_feeder(wheel, duration_s, rate_hz, start_at_ns, omega_rad_s=40.0, deflection_m=0.02):
+def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', omega_rad_s=40.0,
+               deflection_m=0.02):
     """Feed one wheel on schedule and measure its outputs; print one JSON line."""
     from builtin_interfaces.msg import Time
     from geometry_msgs.msg import WrenchStamped
@@ -54,9 +55,14 @@ def run_feeder(wheel, duration_s, rate_hz, start_at_ns, omega_rad_s=40.0, deflec
         latencies_ns.append(now_ns - (stamp.sec * 1_000_000_000 + stamp.nanosec))
         received[0] += 1
 
-    joints = node.create_publisher(JointState, f'/{wheel}/joint_states', 10)
-    deflection = node.create_publisher(Float64, f'/{wheel}/deflection', 10)
-    node.create_subscription(WrenchStamped, f'/{wheel}/tire_wrench', on_wrench, 100)
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    qos = QoSProfile(depth=10, reliability=(
+        ReliabilityPolicy.BEST_EFFORT if reliability == 'best_effort'
+        else ReliabilityPolicy.RELIABLE))
+    joints = node.create_publisher(JointState, f'/{wheel}/joint_states', qos)
+    deflection = node.create_publisher(Float64, f'/{wheel}/deflection', qos)
+    node.create_subscription(WrenchStamped, f'/{wheel}/tire_wrench', on_wrench,
+                             QoSProfile(depth=100, reliability=qos.reliability))
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline and not (
             joints.get_subscription_count() and deflection.get_subscription_count()
@@ -113,7 +119,8 @@ def _percentile(values, q):
     return float(np.percentile(np.asarray(values, dtype=float), q)) if values else float('nan')
 
 
-def run_executor(executor, params_file, duration_s, rate_hz, log_dir, wheels=None):
+def run_executor(executor, params_file, duration_s, rate_hz, log_dir, wheels=None,
+                 reliability='reliable'):
     """Start four wheels with ``executor``, feed them, return the summary dict."""
     import psutil
 
@@ -121,14 +128,16 @@ def run_executor(executor, params_file, duration_s, rate_hz, log_dir, wheels=Non
 
     nodes = launch_wheels(params_file, log_dir, wheels=wheels, extra_params={
         'executor': executor, 'wheel_speed_source': 'joint_state',
-        'joint_state_topic': 'joint_states', 'stale_timeout': 5.0})
+        'joint_state_topic': 'joint_states', 'stale_timeout': 5.0,
+        'qos_reliability': reliability})
     feeders = {}
     try:
         start_at_ns = time.time_ns() + int(12e9)  # start-up, discovery and priming
         for wheel in nodes:
             feeders[wheel] = subprocess.Popen(
                 [sys.executable, __file__, '--feeder', wheel, '--duration', str(duration_s),
-                 '--rate', str(rate_hz), '--start-at', str(start_at_ns)],
+                 '--rate', str(rate_hz), '--start-at', str(start_at_ns),
+                 '--reliability', reliability],
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ros_env(), text=True)
         processes = {w: psutil.Process(p.pid) for w, p in nodes.items()}
         feeder_ps = {w: psutil.Process(p.pid) for w, p in feeders.items()}
@@ -188,6 +197,8 @@ def main(argv=None):
                         help='parameters file (default: the installed config/params.yaml)')
     parser.add_argument('--wheels', default=None,
                         help='comma separated subset of the launch file wheels (default: all 4)')
+    parser.add_argument('--reliability', default='reliable', choices=('reliable', 'best_effort'),
+                        help='QoS of inputs and outputs (node parameter qos_reliability)')
     parser.add_argument('--json', default=None, help='also write the summaries here')
     parser.add_argument('--feeder', default=None, help=argparse.SUPPRESS)
     parser.add_argument('--start-at', type=int, default=0, help=argparse.SUPPRESS)
@@ -195,7 +206,7 @@ def main(argv=None):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('ROS_DOMAIN_ID', '11')
     if args.feeder:
-        run_feeder(args.feeder, args.duration, args.rate, args.start_at)
+        run_feeder(args.feeder, args.duration, args.rate, args.start_at, args.reliability)
         return 0
     from tire_shell_ros import paths
     params_file = args.params_file or str(paths.config_dir() / 'params.yaml')
@@ -205,7 +216,8 @@ def main(argv=None):
         print(f'running {executor}: 4 wheels x {args.rate:g} Hz for {args.duration:g} s ...',
               flush=True)
         summaries.append(run_executor(executor, params_file, args.duration, args.rate, log_dir,
-                                      wheels=args.wheels.split(',') if args.wheels else None))
+                                      wheels=args.wheels.split(',') if args.wheels else None,
+                                      reliability=args.reliability))
     header = (f'{"executor":16s} {"in/s":>8s} {"out/s":>8s} {"drops":>6s} {"node CPU%":>9s} '
               f'{"feed CPU%":>9s} {"p50 ms":>7s} {"p99 ms":>7s} {"max ms":>7s}')
     print(f'\n{summaries[0]["wheels"]} wheels, {args.rate:g} Hz wheel speed (JointState) + '

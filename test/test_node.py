@@ -247,3 +247,33 @@ def test_good_parameter_change_takes_effect(wheel):
         assert dict(zip(STATE_FIELDS, state.data))['pressure_Pa'] == pytest.approx(180000.0)
     finally:
         wheel.peer.set_parameters(NODE, {'inflation_pressure': PRESSURE_PA})
+
+
+def test_table_reload_keeps_the_old_table_on_failure(wheel, tmp_path):
+    from tire_shell_ros.table import cache_path
+    broken = tmp_path / 'broken.npz'
+    broken.write_bytes(b'not a table')
+    (result,) = wheel.peer.set_parameters(NODE, {'table_path': str(broken)})
+    assert result.successful, result.reason  # the file exists: loading it is the post-set step
+    try:
+        status = wheel.status_matching(2, 'cannot load the lookup table', 'previous table',
+                                       timeout=15.0)
+        assert str(broken) in status.message
+        # Outputs continue from the table in force.
+        wrench, _patch, _state = wheel.send(30.0, 0.02)
+        assert wrench.wrench.force.z > 0.0
+        # A good table file loads and clears the error.
+        good = cache_path('bias_ply_7.50x14', 'viscous')
+        (result,) = wheel.peer.set_parameters(NODE, {'table_path': str(good)})
+        assert result.successful, result.reason
+
+        def table_is(path):
+            return [s for s in diagnostic_statuses(wheel.diagnostics, NODE)
+                    if 'cannot load' not in s.message
+                    and {kv.key: kv.value for kv in s.values}.get('table') == str(path)]
+        wheel.clear()
+        assert wheel.peer.publish_until(
+            [(wheel.deflection, Float64(data=0.02)), (wheel.speed, Float64(data=30.0))],
+            lambda: table_is(good), 20.0)
+    finally:
+        wheel.peer.set_parameters(NODE, {'table_path': ''})
