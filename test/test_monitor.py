@@ -10,7 +10,6 @@ what it published.
 import asyncio
 import json
 import os
-import pathlib
 import queue
 import re
 import shutil
@@ -31,6 +30,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 import websockets
 
+from tire_shell_ros.bag import ros_schema_text
 from tire_shell_ros.outputs import STATE_FIELDS
 from tire_shell_ros.ros import monitor
 
@@ -295,7 +295,7 @@ def test_monitor_serves_tire_topics_to_a_websocket_client(ros_node, publishers):
         assert channel['encoding'] == 'cdr'
         assert channel['schemaEncoding'] == 'ros2msg'
         assert channel['schemaName'] == type_name
-        assert channel['schema'] == monitor.schema_text(type_name)
+        assert channel['schema'] == ros_schema_text(type_name)  # as in the bags
     assert 'MSG: geometry_msgs/Vector3' in channels['/fl/tire_wrench']['schema']
     for topic, samples in received.items():
         assert len(samples) >= 3, topic
@@ -354,19 +354,3 @@ def test_default_selection_is_the_tire_topics():
     assert not monitor.is_tire_topic('/fl/diagnostics')
     assert not monitor.is_tire_topic('/fl/tire_wrench_raw')
     assert not monitor.is_tire_topic('/rosout')
-
-
-@pytest.mark.parametrize('type_name', sorted(set(TYPE_NAMES.values())) + ['std_msgs/msg/Float64'])
-def test_schema_text_has_dependencies_in_rosbag2_order(type_name):
-    """Cross-check against rosbags' own generator: same definitions, same order."""
-    from rosbags.typesys import get_typestore, Stores
-    expected, _md5 = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(type_name, ros_version=2)
-    text = monitor._schema_text_from_share(type_name)
-
-    def headers(schema):
-        return [line for line in schema.splitlines() if line.startswith('MSG: ')]
-
-    assert headers(text) == headers(expected)
-    package, _msg, name = monitor._split_type(type_name)
-    root = pathlib.Path(monitor._msg_file(package, name))
-    assert text.startswith(root.read_text(encoding='utf-8').rstrip('\n'))

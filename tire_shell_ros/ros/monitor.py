@@ -18,9 +18,6 @@ Parameters (read-only, set at start-up with ``--ros-args -p name:=value``): ``po
 
 import functools
 import importlib
-import os
-import pathlib
-import re
 import sys
 
 import foxglove
@@ -32,6 +29,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from tire_shell_ros.bag import BagError, ros_schema_text
+
 NODE_NAME = 'tire_shell_monitor'
 SERVER_NAME = 'tire_shell_ros'
 
@@ -40,13 +39,6 @@ TIRE_TOPIC_BASENAMES = frozenset((
     'tire_wrench', 'patch_edges', 'tire_state', 'wheel_speed', 'deflection', 'inflation_pressure',
 ))
 DIAGNOSTICS_TOPIC = '/diagnostics'
-
-# rosbag2's separator between a schema and each of its dependencies (MCAP ros2msg profile).
-_SCHEMA_SEPARATOR = '=' * 80
-_PRIMITIVE_TYPES = frozenset((
-    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16', 'int32',
-    'uint32', 'int64', 'uint64', 'string', 'wstring',
-))
 
 
 class MonitorError(Exception):
@@ -87,84 +79,6 @@ def _split_type(type_name):
     if len(parts) != 3 or not all(parts):
         raise ValueError(f'not a ROS message type name: {type_name!r}')
     return parts
-
-
-def _msg_file(package, name):
-    """Find ``share/<package>/msg/<name>.msg`` in the ament index, then next to the venv."""
-    roots = []
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        roots.append(pathlib.Path(get_package_share_directory(package)))
-    except Exception:  # noqa: BLE001 - package not in the ament index: try the prefix below
-        pass
-    roots.append(pathlib.Path(sys.prefix) / 'share' / package)
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix:
-            roots.append(pathlib.Path(prefix) / 'share' / package)
-    for root in roots:
-        path = root / 'msg' / f'{name}.msg'
-        if path.is_file():
-            return path
-    raise FileNotFoundError(f'no {package}/msg/{name}.msg under {[str(r) for r in roots]}')
-
-
-def _field_types(text, package):
-    """Yield the non-primitive field types of a ``.msg`` text as ``pkg/Type``, in order."""
-    for line in text.splitlines():
-        line = line.split('#', 1)[0].strip()
-        if not line:
-            continue
-        tokens = line.split()
-        if len(tokens) < 2 or '=' in tokens[1] or (len(tokens) > 2 and tokens[2].startswith('=')):
-            continue  # a constant ('uint8 OK=0', 'int8 A = 1') has no dependency
-        base = re.sub(r'(\[[^\]]*\]|<=\d+)$', '', tokens[0])
-        base = re.sub(r'<=\d+$', '', base)
-        if base in _PRIMITIVE_TYPES:
-            continue
-        yield base if '/' in base else f'{package}/{base}'
-
-
-def _schema_text_from_share(type_name):
-    """
-    Assemble the rosbag2 ``ros2msg`` schema text from the installed ``.msg`` files.
-
-    The root definition comes first; then every dependency, depth first in order of first
-    use, each after a line of 80 ``=`` and ``MSG: pkg/Type``.
-    """
-    package, _kind, name = _split_type(type_name)
-    root = _msg_file(package, name).read_text(encoding='utf-8')
-    parts = [root.rstrip('\n')]
-    seen = set()
-
-    def add_dependencies(text, text_package):
-        for dep in _field_types(text, text_package):
-            if dep in seen:
-                continue
-            seen.add(dep)
-            dep_package, dep_name = dep.split('/')
-            dep_text = _msg_file(dep_package, dep_name).read_text(encoding='utf-8')
-            parts.append(f'{_SCHEMA_SEPARATOR}\nMSG: {dep}\n{dep_text.rstrip(chr(10))}')
-            add_dependencies(dep_text, dep_package)
-
-    add_dependencies(root, package)
-    return '\n'.join(parts) + '\n'
-
-
-def schema_text(type_name):
-    """
-    Return the ``ros2msg`` schema text of a message type (the bag layer's, when it has one).
-
-    Parameters
-    ----------
-    type_name : str
-        ``pkg/msg/Type``.
-
-    """
-    try:
-        from tire_shell_ros.bag import ros_schema_text
-    except ImportError:  # the bag layer does not offer it (yet): read the .msg files here
-        return _schema_text_from_share(type_name)
-    return ros_schema_text(type_name)
 
 
 class TireMonitor(Node):
@@ -253,9 +167,10 @@ class TireMonitor(Node):
     def _serve(self, topic, type_name):
         try:
             msg_type = message_class(type_name)
+            # The bag layer's text, so a live channel and a recorded one carry the same schema.
             schema = Schema(name=type_name, encoding='ros2msg',
-                            data=schema_text(type_name).encode('utf-8'))
-        except (ImportError, AttributeError, OSError, ValueError) as err:
+                            data=ros_schema_text(type_name).encode('utf-8'))
+        except (ImportError, AttributeError, BagError, ValueError) as err:
             self._skip(topic, f'type {type_name} is not installed here ({err})')
             return
         channel = Channel(topic, schema=schema, message_encoding='cdr', context=self._fox_context,
