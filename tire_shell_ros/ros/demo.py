@@ -188,7 +188,8 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
     params_file = paths.config_dir() / 'params.yaml'
     extra = run_dir / 'demo_params.yaml'
     extra.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
-        'use_sim_time': True, 'tire': tire, 'loss_law': loss_law,
+        # A deep queue rides out the bursts of a shared 2-core machine: no input is dropped.
+        'use_sim_time': True, 'tire': tire, 'loss_law': loss_law, 'qos_depth': 1000,
         'table_path': str(table.path or '')}}}))
     with BagReader(bag) as reader:
         wheels = sorted({t.rpartition('/')[0].strip('/') for t in reader.topics
@@ -207,7 +208,8 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         say(f'2/6 started {len(wheels)} tire_shell_node wheels ({", ".join(wheels)}), '
             'use_sim_time')
         recorded = run_dir / 'replay'
-        topics = [f'/{w}/{leaf}' for w in wheels for leaf in INPUTS + OUTPUTS]
+        topics = [f'/{w}/{leaf}' for w in wheels for leaf in INPUTS + OUTPUTS] + [
+            '/diagnostics']
         recorder = Child('record', [script('tire_shell_record'), '-o', str(recorded),
                                     '--qos-depth', '2000'] + topics, run_dir)
         children.append(recorder)
