@@ -7,7 +7,10 @@ carries a stamp: latency is output receive time minus that stamp (same machine, 
 One feeder process per wheel publishes ``/<w>/joint_states`` and ``/<w>/deflection`` on a
 fixed schedule and receives ``/<w>/tire_wrench``. The run is repeated for each executor (the
 node parameter ``executor``) and printed side by side, with the events executor's figures as a
-ratio of the default (single_threaded) executor's from the same run.
+ratio of the default (single_threaded) executor's from the same run. A baseline row,
+``echo_events``, runs do-nothing rclpy nodes (same topics, same executor, JointState stamp
+copied into a wrench) in place of the tire nodes: what rclpy and DDS cost before any tire
+work. The feeders spin an EventsExecutor (the lightest here) with ``spin_once``.
 
     .venv/bin/python bench/bench_node.py                 # 30 s per executor
     .venv/bin/python bench/bench_node.py --duration 5    # a quick try
@@ -27,7 +30,8 @@ import time
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / 'test'))
 
-EXECUTORS = ('single_threaded', 'events')
+# echo_events: the baseline, a do-nothing rclpy node per wheel with the same I/O.
+EXECUTORS = ('echo_events', 'single_threaded', 'events')
 
 
 def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', omega_rad_s=40.0,
@@ -56,7 +60,8 @@ def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', 
         received[0] += 1
 
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    qos = QoSProfile(depth=10, reliability=(
+    # The same depth as the nodes' (config/params.yaml qos_depth).
+    qos = QoSProfile(depth=100, reliability=(
         ReliabilityPolicy.BEST_EFFORT if reliability == 'best_effort'
         else ReliabilityPolicy.RELIABLE))
     joints = node.create_publisher(JointState, f'/{wheel}/joint_states', qos)
@@ -110,6 +115,64 @@ def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', 
     rclpy.try_shutdown()
 
 
+def run_echo(wheel, executor_name, reliability='reliable'):
+    """Baseline: the same I/O as one tire node with no work (JointState stamp -> wrench)."""
+    from geometry_msgs.msg import WrenchStamped
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from tire_shell_ros.node.tire_shell_node import make_executor, spin
+
+    rclpy.init()
+    node = rclpy.create_node('echo_node', namespace=f'/{wheel}')
+    qos = QoSProfile(depth=100, reliability=(
+        ReliabilityPolicy.BEST_EFFORT if reliability == 'best_effort'
+        else ReliabilityPolicy.RELIABLE))
+    wrench = WrenchStamped()
+    publisher = node.create_publisher(WrenchStamped, 'tire_wrench', qos)
+    latest = [0.0]
+
+    def on_joint_state(msg):
+        wrench.header.stamp = msg.header.stamp
+        wrench.wrench.force.z = latest[0]
+        publisher.publish(wrench)
+
+    def on_deflection(msg):
+        latest[0] = msg.data
+
+    node.create_subscription(JointState, 'joint_states', on_joint_state, qos)
+    node.create_subscription(Float64, 'deflection', on_deflection, qos)
+    executor = make_executor(executor_name)
+    executor.add_node(node)
+    try:
+        spin(executor, executor_name)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+class _Child:
+    """A baseline echo process with the NodeProcess ``pid``/``stop`` interface."""
+
+    def __init__(self, command, env):
+        self.process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.DEVNULL)
+        self.pid = self.process.pid
+
+    def stop(self):
+        self.process.send_signal(2)
+        try:
+            return self.process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            return self.process.wait(timeout=10)
+
+
 def _stamp(time_type, ns):
     return time_type(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -126,10 +189,16 @@ def run_executor(executor, params_file, duration_s, rate_hz, log_dir, wheels=Non
 
     from node_harness import launch_wheels, ros_env
 
-    nodes = launch_wheels(params_file, log_dir, wheels=wheels, extra_params={
-        'executor': executor, 'wheel_speed_source': 'joint_state',
-        'joint_state_topic': 'joint_states', 'stale_timeout': 5.0,
-        'qos_reliability': reliability})
+    if executor.startswith('echo_'):
+        # Baseline: do-nothing rclpy nodes with the same topics and executor.
+        nodes = {w: _Child([sys.executable, __file__, '--echo', w, '--echo-executor',
+                            executor[len('echo_'):], '--reliability', reliability], ros_env())
+                 for w in (wheels or ('fl', 'fr', 'rl', 'rr'))}
+    else:
+        nodes = launch_wheels(params_file, log_dir, wheels=wheels, extra_params={
+            'executor': executor, 'wheel_speed_source': 'joint_state',
+            'joint_state_topic': 'joint_states', 'stale_timeout': 5.0,
+            'qos_reliability': reliability})
     feeders = {}
     try:
         start_at_ns = time.time_ns() + int(12e9)  # start-up, discovery and priming
@@ -201,10 +270,15 @@ def main(argv=None):
                         help='QoS of inputs and outputs (node parameter qos_reliability)')
     parser.add_argument('--json', default=None, help='also write the summaries here')
     parser.add_argument('--feeder', default=None, help=argparse.SUPPRESS)
+    parser.add_argument('--echo', default=None, help=argparse.SUPPRESS)
+    parser.add_argument('--echo-executor', default='events', help=argparse.SUPPRESS)
     parser.add_argument('--start-at', type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('ROS_DOMAIN_ID', '11')
+    if args.echo:
+        run_echo(args.echo, args.echo_executor, args.reliability)
+        return 0
     if args.feeder:
         run_feeder(args.feeder, args.duration, args.rate, args.start_at, args.reliability)
         return 0
@@ -228,12 +302,16 @@ def main(argv=None):
         print(f'{s["executor"]:16s} {s["node_in_per_s"]:8.0f} {s["wrench_out_per_s"]:8.0f} '
               f'{s["drops"]:6d} {s["node_cpu_percent"]:9.1f} {s["feeder_cpu_percent"]:9.1f} '
               f'{s["p50_ms"]:7.3f} {s["p99_ms"]:7.3f} {s["max_ms"]:7.2f}')
-    if len(summaries) == 2:
-        base, other = summaries
-        print(f'ratio {other["executor"]}/{base["executor"]}: p50 '
-              f'{other["p50_ms"] / base["p50_ms"]:.2f}, p99 {other["p99_ms"] / base["p99_ms"]:.2f}'
-              f', node CPU {other["node_cpu_percent"] / base["node_cpu_percent"]:.2f}')
-    met = [s['executor'] for s in summaries if s['drops'] == 0 and s['p99_ms'] < 2.0]
+    by_name = {s['executor']: s for s in summaries}
+    for name, base_name in (('events', 'single_threaded'), ('events', 'echo_events'),
+                            ('single_threaded', 'echo_events')):
+        if name in by_name and base_name in by_name:
+            other, base = by_name[name], by_name[base_name]
+            print(f'ratio {name}/{base_name}: p50 {other["p50_ms"] / base["p50_ms"]:.2f}, '
+                  f'p99 {other["p99_ms"] / base["p99_ms"]:.2f}, node CPU '
+                  f'{other["node_cpu_percent"] / base["node_cpu_percent"]:.2f}')
+    met = [s['executor'] for s in summaries if s['drops'] == 0 and s['p99_ms'] < 2.0
+           and not s['executor'].startswith('echo_')]
     print(f'goal (0 drops, p99 < 2 ms) met by: {", ".join(met) or "none"}')
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(summaries, indent=2))
