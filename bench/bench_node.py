@@ -37,7 +37,6 @@ EXECUTORS = ('echo_events', 'single_threaded', 'events')
 def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', omega_rad_s=40.0,
                deflection_m=0.02):
     """Feed one wheel on schedule and measure its outputs; print one JSON line."""
-    from builtin_interfaces.msg import Time
     from geometry_msgs.msg import WrenchStamped
     import rclpy
     from sensor_msgs.msg import JointState
@@ -78,7 +77,7 @@ def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', 
     d_msg = Float64(data=deflection_m)
     while time.monotonic() < deadline and received[0] == 0:
         deflection.publish(d_msg)
-        js.header.stamp = _stamp(Time, time.time_ns())
+        _stamp(js.header.stamp, time.time_ns())
         joints.publish(js)
         end = time.monotonic() + 0.1
         while time.monotonic() < end:
@@ -97,7 +96,7 @@ def run_feeder(wheel, duration_s, rate_hz, start_at_ns, reliability='reliable', 
         if now_ns >= next_ns:
             lag_max_ns = max(lag_max_ns, now_ns - next_ns)
             deflection.publish(d_msg)
-            js.header.stamp = _stamp(Time, time.time_ns())
+            _stamp(js.header.stamp, time.time_ns())
             joints.publish(js)
             sent += 1
             next_ns += period_ns
@@ -173,8 +172,8 @@ class _Child:
             return self.process.wait(timeout=10)
 
 
-def _stamp(time_type, ns):
-    return time_type(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def _stamp(stamp, ns):
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
 def _percentile(values, q):

@@ -11,7 +11,6 @@ import pathlib
 import resource
 import signal
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import pytest
@@ -51,7 +50,7 @@ def setup():
                             remaps=[('wheel_speed', 'omega_cmd'), ('tire_wrench', 'wrench_out')]),
         'joint': start_node(log_dir, namespace='/js', params={
             'wheel_speed_source': 'joint_state', 'joint_state_topic': '/joint_states',
-            'wheel_joint': 'js_wheel_joint'}),
+            'wheel_joint': 'js_wheel_joint', 'stale_timeout': 30.0}),
         'sim': start_node(log_dir, namespace='/st', params={'use_sim_time': True}),
         'rate': start_node(log_dir, namespace='/rt', params={
             'publish_mode': 'rate', 'publish_rate': 20.0, 'stale_timeout': 30.0}),
@@ -105,7 +104,7 @@ def test_joint_state_mode_carries_the_stamp(setup):
     joints = peer.publisher(JointState, '/joint_states')
     assert peer.wait_for_graph(publishers=[joints], topics=['/js/tire_wrench'], timeout=60.0)
     msg = JointState(name=['other_joint', 'js_wheel_joint'], velocity=[3.0, 33.0])
-    msg.header.stamp = Time(sec=1234, nanosec=567000)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1234, 567000
     assert _drive(peer, '/js', joints, msg, lambda: wrenches and states)
     assert (wrenches[-1].header.stamp.sec, wrenches[-1].header.stamp.nanosec) == (1234, 567000)
     assert dict(zip(STATE_FIELDS, states[-1].data))['omega_rad_s'] == pytest.approx(33.0)
@@ -128,10 +127,11 @@ def test_sim_time_stamps_outputs_with_the_clock(setup):
     clock = peer.publisher(Clock, '/clock')
     speed = peer.publisher(Float64, '/st/wheel_speed')
     assert peer.wait_for_graph(publishers=[clock, speed], timeout=60.0)
-    sim_now = Time(sec=1000, nanosec=500_000_000)
+    sim_now = Clock()
+    sim_now.clock.sec, sim_now.clock.nanosec = 1000, 500_000_000
     # The node sees /clock in its own time; publish it until the node's clock has it.
     for _ in range(5):
-        clock.publish(Clock(clock=sim_now))
+        clock.publish(sim_now)
         peer.spin_for(0.05)
     assert _drive(peer, '/st', speed, Float64(data=20.0), lambda: wrenches)
     stamp = wrenches[-1].header.stamp

@@ -14,7 +14,6 @@ import sys
 import threading
 import time
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import rclpy
@@ -27,6 +26,7 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time as RosTime
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -324,6 +324,10 @@ class TireShellNode(Node):
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
 
+    @property
+    def _clock_type(self):
+        return self.get_clock().clock_type
+
     @guarded('wheel_speed')
     def on_wheel_speed(self, msg):
         """Take a wheel speed Ω [rad/s] (std_msgs/Float64); publish in mode on_input."""
@@ -473,8 +477,7 @@ class TireShellNode(Node):
             return
         result, extra = evaluated
         if stamp is None:
-            sec, nanosec = divmod(now_ns, 1_000_000_000)
-            stamp = Time(sec=sec, nanosec=nanosec)
+            stamp = RosTime(nanoseconds=now_ns, clock_type=self._clock_type).to_msg()
         outputs = self.outputs
         outputs.fill(result, stamp, extra)
         # An output nobody subscribes to is not serialized (counts refresh at 10 Hz).
