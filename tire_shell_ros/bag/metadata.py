@@ -103,11 +103,20 @@ def parse_qos_profiles(value):
     return profiles
 
 
+# libyaml's emitter when PyYAML has it: the same text, ~10x faster (metadata is written for
+# every topic and at every file close).
+_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
+
+def _dump(data):
+    return yaml.dump(data, Dumper=_DUMPER, sort_keys=False, default_flow_style=False)
+
+
 def dump_qos_profiles(profiles):
     """Dump QoS profiles to the YAML string rosbag2 stores in MCAP channel metadata."""
     if not profiles:
         return ''
-    return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False).rstrip('\n')
+    return _dump(list(profiles)).rstrip('\n')
 
 
 def bag_metadata(*, files, topics, compression_format='', compression_mode='',
@@ -173,15 +182,14 @@ def bag_metadata(*, files, topics, compression_format='', compression_mode='',
 
 def serialize_metadata(info):
     """Dump the inner mapping as rosbag2's in-file ``rosbag2`` metadata record text."""
-    return yaml.safe_dump(info, sort_keys=False, default_flow_style=False).rstrip('\n')
+    return _dump(info).rstrip('\n')
 
 
 def write_metadata_yaml(bag_dir, info):
     """Write ``metadata.yaml`` atomically (temporary file, then rename) into ``bag_dir``."""
     path = pathlib.Path(bag_dir) / METADATA_FILE
     tmp = path.with_name(METADATA_FILE + '.tmp')
-    text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
-                          default_flow_style=False)
+    text = _dump({'rosbag2_bagfile_information': info})
     with open(tmp, 'w', encoding='utf-8') as stream:
         stream.write(text)
     tmp.replace(path)

@@ -62,6 +62,8 @@ class ProcessOptions:
     stale_timeout: float = 0.5                 # [s]
     frame_id: str = ''                          # '' : '<wheel>_wheel' (e.g. fl_wheel)
     compression: str = 'zstd'
+    # zstd level 1: offline output is written once and fast; level 3 saves ~10 % more space.
+    compression_level: int = 1
     diagnostics: bool = True
 
 
@@ -257,7 +259,9 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
         f'in {time.perf_counter() - started:.2f} s')
     summary = {'wheels': namespaces, 'messages_in': count_in, 'messages_out': 0,
                'skipped': {}}
-    with BagWriter(out_path, compression=options.compression, overwrite=overwrite,
+    level = options.compression_level if options.compression != 'none' else None
+    with BagWriter(out_path, compression=options.compression, compression_level=level,
+                   overwrite=overwrite,
                    custom_data={'tire_shell_ros.process': f'{in_path}',
                                 'tire': table.tire.name, 'loss_law': table.loss_law}) as writer:
         for topic in inputs:
@@ -282,12 +286,12 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
             frame_id = options.frame_id or f'{ns.strip("/").replace("/", "_")}_wheel'
             force, torque = wrench_values(fields)
             outputs = {
-                f'{ns}/tire_wrench': (WRENCH, encode_wrench_stamped(stamps, frame_id, force,
-                                                                    torque)),
-                f'{ns}/patch_edges': (MULTIARRAY, encode_multiarray(PATCH_FIELDS,
-                                                                    patch_rows(fields))),
-                f'{ns}/tire_state': (MULTIARRAY, encode_multiarray(STATE_FIELDS,
-                                                                   state_rows(fields))),
+                f'{ns}/tire_wrench': (WRENCH, encode_wrench_stamped(
+                    stamps, frame_id, force, torque, as_rows=True)),
+                f'{ns}/patch_edges': (MULTIARRAY, encode_multiarray(
+                    PATCH_FIELDS, patch_rows(fields), as_rows=True)),
+                f'{ns}/tire_state': (MULTIARRAY, encode_multiarray(
+                    STATE_FIELDS, state_rows(fields), as_rows=True)),
             }
             for topic, (msg_type, datas) in outputs.items():
                 writer.add_topic(topic, msg_type)

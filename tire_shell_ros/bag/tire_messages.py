@@ -48,7 +48,7 @@ def wrench_stamped_layout(frame_id):
     return bytes(buffer), stamp_offset, values_offset
 
 
-def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz):
+def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz, as_rows=False):
     """
     Serialize WrenchStamped messages.
 
@@ -60,10 +60,12 @@ def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz):
         Header frame id (the same for the batch).
     force_xyz, torque_xyz : array_like, shape (n, 3)
         Force [N] and torque [N·m].
+    as_rows : bool
+        Return the messages as one (n, size) uint8 array (``BagWriter.write_batch`` takes it).
 
     Returns
     -------
-    list of bytes
+    list of bytes, or numpy.ndarray
 
     """
     template, stamp_at, values_at = wrench_stamped_layout(frame_id)
@@ -73,7 +75,7 @@ def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz):
     rows = np.frombuffer(template * len(stamps), dtype=np.uint8).reshape(len(stamps), -1).copy()
     _write_stamps(rows, stamp_at, stamps)
     rows[:, values_at:values_at + 48] = values.astype('<f8').view(np.uint8).reshape(-1, 48)
-    return _split(rows.tobytes(), len(template))
+    return rows if as_rows else _split(rows.tobytes(), len(template))
 
 
 def _write_stamps(rows, offset, stamps_ns):
@@ -103,13 +105,17 @@ def multiarray_layout(labels, sizes=None, strides=None, data_offset=0):
     return bytes(buffer), data_at
 
 
-def encode_multiarray(labels, data, sizes=None, strides=None, data_offset=0):
-    """Serialize Float64MultiArray messages, one row of ``data`` (n, len(labels)) each."""
+def encode_multiarray(labels, data, sizes=None, strides=None, data_offset=0, as_rows=False):
+    """
+    Serialize Float64MultiArray messages, one row of ``data`` (n, len(labels)) each.
+
+    With ``as_rows`` the messages come back as one (n, size) uint8 array.
+    """
     template, data_at = multiarray_layout(labels, sizes, strides, data_offset)
     values = np.asarray(data, dtype='<f8').reshape(-1, len(labels))
     rows = np.frombuffer(template * len(values), dtype=np.uint8).reshape(len(values), -1).copy()
     rows[:, data_at:] = values.view(np.uint8).reshape(len(values), -1)
-    return _split(rows.tobytes(), len(template))
+    return rows if as_rows else _split(rows.tobytes(), len(template))
 
 
 def decode_multiarray(datas, where='messages'):

@@ -353,8 +353,9 @@ class BagWriter:
         log_times_ns : array_like of int
             Log times [ns], one per message; chunks are cut by size and, when the times are
             sorted, by ``max_chunk_duration_ns``.
-        datas : sequence of bytes
-            Serialized messages.
+        datas : sequence of bytes, or numpy.ndarray of uint8, shape (n, size)
+            Serialized messages; a 2-D array holds n messages of one size (the fixed-size
+            outputs of offline processing), written without any per-message Python work.
         publish_times_ns : array_like of int or None
             Publish times [ns]; default the log times.
 
@@ -371,7 +372,14 @@ class BagWriter:
                 return
             pub = log if publish_times_ns is None else np.asarray(
                 publish_times_ns, dtype=np.int64).astype(np.uint64)
-            lengths = np.fromiter((len(d) for d in datas), dtype=np.uint64, count=count)
+            if isinstance(datas, np.ndarray):
+                datas = np.ascontiguousarray(datas, dtype=np.uint8).reshape(count, -1)
+                lengths = np.full(count, datas.shape[1], dtype=np.uint64)
+            else:
+                lengths = np.fromiter((len(d) for d in datas), dtype=np.uint64, count=count)
+                if count > 1 and lengths.min() == lengths.max():
+                    # One size: one join, then rows, instead of a loop per message.
+                    datas = np.frombuffer(b''.join(datas), dtype=np.uint8).reshape(count, -1)
             head = np.empty(count, dtype=_HEAD_DTYPE)
             head['op'] = rec.OP_MESSAGE
             head['length'] = lengths + rec.MESSAGE_FIXED_BODY
@@ -383,10 +391,12 @@ class BagWriter:
             sizes = lengths + rec.MESSAGE_HEAD_SIZE
             sorted_times = bool(np.all(log[1:] >= log[:-1]))
             start = 0
+            ends = np.cumsum(sizes)   # once: re-summing the rest per chunk was quadratic
             while start < count:
                 room = max(self.chunk_size - len(self._chunk), 1)
-                ends = np.cumsum(sizes[start:])
-                stop = start + max(1, int(np.searchsorted(ends, room, side='left')) + 1)
+                before = int(ends[start - 1]) if start else 0
+                stop = start + max(1, int(np.searchsorted(ends[start:], before + room,
+                                                          side='left')) + 1)
                 stop = min(stop, count)
                 if sorted_times and self.max_chunk_duration_ns:
                     first = int(log[start]) if self._chunk_start_ns is None else min(
@@ -404,13 +414,19 @@ class BagWriter:
     def _append_piece(self, channel, head, datas, log, sizes):
         base = len(self._chunk)
         offsets = base + np.concatenate(([0], np.cumsum(sizes[:-1]))).astype(np.uint64)
-        head_bytes = head.tobytes()
         size = rec.MESSAGE_HEAD_SIZE
-        parts = []
-        for i, data in enumerate(datas):
-            parts.append(head_bytes[i * size:(i + 1) * size])
-            parts.append(data)
-        self._chunk += b''.join(parts)
+        if isinstance(datas, np.ndarray):
+            rows = np.empty((len(datas), size + datas.shape[1]), dtype=np.uint8)
+            rows[:, :size] = head.view(np.uint8).reshape(len(datas), size)
+            rows[:, size:] = datas
+            self._chunk += rows.tobytes()
+        else:
+            head_bytes = head.tobytes()
+            parts = []
+            for i, data in enumerate(datas):
+                parts.append(head_bytes[i * size:(i + 1) * size])
+                parts.append(data)
+            self._chunk += b''.join(parts)
         channel.batch_index.append((log.copy(), offsets))
         lo, hi = int(log.min()), int(log.max())
         if self._chunk_start_ns is None:
