@@ -234,6 +234,18 @@ def test_bad_start_up_value_fails_fast_naming_the_parameter(params, words):
     assert 'Traceback' not in text
 
 
+def test_params_file_yaml_error_fails_fast():
+    log_dir = temp_dir()
+    broken = log_dir / 'broken.yaml'
+    broken.write_text('/**:\n  ros__parameters:\n    tire: [unclosed\n')
+    node = start_node(log_dir, namespace='/bad', params_files=[broken])
+    code = node.wait(timeout=60.0)
+    text = node.output()
+    assert code == 2, text
+    assert 'broken.yaml' in text and 'cannot start' in text
+    assert 'Traceback' not in text
+
+
 def test_launch_file_settings_start_four_wheels(setup):
     module = load_launch_module()
     assert module.WHEELS == ('fl', 'fr', 'rl', 'rr')

@@ -16,6 +16,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
@@ -143,8 +144,9 @@ class TireShellNode(Node):
         try:
             self._config = parameters.declare(self)
         except InvalidParameterTypeException as exc:
-            raise StartupError(f'bad parameter type: {exc} (in YAML a double needs a decimal '
-                               'point: 165474.0, not 165474)') from None
+            hint = (' (in YAML a double needs a decimal point: 165474.0, not 165474)'
+                    if "'INTEGER', expecting type 'DOUBLE'" in str(exc) else '')
+            raise StartupError(f'bad parameter type: {exc}{hint}') from None
         except (InvalidParameterValueException, ParameterException) as exc:
             raise StartupError(f'bad parameter: {exc}') from None
         config = self._config
@@ -241,7 +243,11 @@ class TireShellNode(Node):
     # ------------------------------------------------------------- parameters
     def on_set_parameters(self, params):
         """Validate proposed parameter values (only this node's names); no side effects."""
-        return parameters.validate(params, self._config)
+        try:
+            return parameters.validate(params, self._config)
+        except Exception as exc:  # noqa: BLE001 - refuse, with the reason, rather than crash
+            return SetParametersResult(
+                successful=False, reason=f'internal error validating parameters: {exc!r}')
 
     @guarded('parameters')
     def on_parameters_set(self, params):
@@ -598,7 +604,11 @@ def spin(executor, name):
 
 def main(args=None):
     """Entry point of the ``tire_shell_node`` console script (``--ros-args`` welcome)."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: e.g. a params file YAML error
+        print(f'{NODE_NAME}: cannot start: {exc}', file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
