@@ -56,6 +56,8 @@ def setup():
             'publish_mode': 'rate', 'publish_rate': 20.0, 'stale_timeout': 30.0}),
         'record': start_node(log_dir, namespace='/rec', params={
             'record': True, 'record_path': str(existing), 'stale_timeout': 30.0}),
+        'record_int': start_node(log_dir, namespace='/ri', params={
+            'record': True, 'record_path': str(log_dir / 'ctrl_c_bag'), 'stale_timeout': 30.0}),
         'full_disk': start_node(log_dir, namespace='/fd', cwd=log_dir, params={
             'record': True, 'record_path': str(log_dir / 'full_disk_bag'),
             'stale_timeout': 30.0},
@@ -190,6 +192,21 @@ def test_recording_writes_inputs_and_outputs_and_never_overwrites(setup):
     assert last.msg_type == 'geometry_msgs/msg/WrenchStamped'
     decoded = deserialize_message(last.data, WrenchStamped)
     assert decoded.wrench.force.z == pytest.approx(wrenches[-1].wrench.force.z)
+
+
+def test_ctrl_c_finishes_the_bag(setup):
+    peer = setup['peer']
+    wrenches = peer.collect(WrenchStamped, '/ri/tire_wrench')
+    speed = peer.publisher(Float64, '/ri/wheel_speed')
+    assert peer.wait_for_graph(publishers=[speed], topics=['/ri/tire_wrench'], timeout=60.0)
+    assert _drive(peer, '/ri', speed, Float64(data=15.0), lambda: len(wrenches) >= 3)
+    node = setup['nodes']['record_int']
+    assert node.stop(signal.SIGINT) == 0, node.output()
+    bag = setup['log_dir'] / 'ctrl_c_bag'
+    assert (bag / 'metadata.yaml').is_file(), node.output()
+    topics = {m.topic for m in BagReader(bag).messages()}
+    assert {'/ri/wheel_speed', '/ri/deflection', '/ri/tire_wrench'} <= topics
+    assert 'recorded' in node.output()
 
 
 def test_failed_recording_keeps_publishing_and_reports(setup):
