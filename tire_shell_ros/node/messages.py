@@ -24,12 +24,9 @@ from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from tire_shell_ros.model.flags import Flag
-from tire_shell_ros.outputs import PATCH_FIELDS, STATE_FIELDS
+from tire_shell_ros.outputs import PATCH_FIELDS, REQUIRED_FINITE, STATE_FIELDS
 
 _REVERSED = int(Flag.REVERSED_ROTATION)
-# The fields an output needs finite: without them nothing is published (see readme_node.md).
-REQUIRED_FINITE = ('load_N', 'drag_N', 'moment_Nm', 'theta_fwd', 'theta_aft', 'x_fwd_m',
-                   'x_aft_m')
 
 
 def labeled_layout(fields):
