@@ -153,6 +153,26 @@ def _compare(live, reference):
     }
 
 
+def _node_counters(bag):
+    """Each node's last /diagnostics counters: {wheel: {node_received, node_published}}."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    with BagReader(bag) as reader:
+        if '/diagnostics' not in reader.topics:
+            return {}
+        _times, datas = reader.read_topic('/diagnostics')
+    counters = {}
+    for data in datas:
+        for status in deserialize_message(data, DiagnosticArray).status:
+            values = {kv.key: kv.value for kv in status.values}
+            wheel = status.name.rpartition(': /')[2].split('/')[0]
+            if 'outputs_published' in values:
+                counters[wheel] = {
+                    'node_received': int(values.get('wheel_speed_received', 0)),
+                    'node_published': int(values['outputs_published'])}
+    return counters
+
+
 def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
              bag=None, say=print):
     """
@@ -226,7 +246,7 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         player.stop()
         if code != 0:
             raise DemoError(f'tire_shell_play exited {code}:\n{player.tail()}')
-        time.sleep(1.0)     # let the last outputs reach the recorder
+        time.sleep(1.5)     # the last outputs, and a 1 Hz /diagnostics after them, get recorded
     finally:
         for child in reversed(children):
             child.stop()
@@ -245,6 +265,9 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         reference = _state_series(offline, f'/{wheel}/tire_state')
         per_wheel[wheel] = _compare(live, reference)
         per_wheel[wheel]['inputs'] = counts.get(f'/{wheel}/wheel_speed', 0)
+    for wheel, counters in _node_counters(recorded).items():
+        if wheel in per_wheel:
+            per_wheel[wheel].update(counters)
     summary['wheels'] = per_wheel
     plot = run_dir / 'drive.png'
     render_bag(read_bag_series(recorded), plot, title=f'{bag.name} replayed through '
@@ -258,15 +281,16 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
 def print_summary(summary, say=print):
     """Print the per-wheel table of a demo summary."""
     say('')
-    say(f'{"wheel":<6}{"inputs":>8}{"outputs":>9}{"offline":>9}{"load N (min..max)":>20}'
-        f'{"max drag N":>12}{"matched":>9}{"identical":>11}')
+    say(f'{"wheel":<6}{"inputs":>8}{"node in":>9}{"node out":>9}{"outputs":>9}{"offline":>9}'
+        f'{"load N (min..max)":>20}{"max drag N":>12}{"matched":>9}{"identical":>11}')
     for wheel, row in summary['wheels'].items():
         low, high = row['load_N_range']
-        say(f'{wheel:<6}{row["inputs"]:>8}{row["outputs"]:>9}{row["offline_outputs"]:>9}'
+        say(f'{wheel:<6}{row["inputs"]:>8}{row.get("node_received", -1):>9}'
+            f'{row.get("node_published", -1):>9}{row["outputs"]:>9}{row["offline_outputs"]:>9}'
             f'{low:>9.0f}..{high:<9.0f}{row["max_drag_N"]:>12.1f}{row["matched"]:>9}'
             f'{row["identical"]:>11}')
-    say('inputs, outputs: wheel_speed and tire_state messages recorded live; offline: '
-        'tire-shell process of the same bag')
+    say('inputs, outputs: wheel_speed and tire_state messages recorded live; node in, node out: '
+        "the nodes' own counters (/diagnostics); offline: tire-shell process of the same bag")
     say('matched: live outputs whose inputs (Ω, H, p0) an offline output has; identical: of '
         'those, equal in every field')
     say(f'\nrecorded bag: {summary["bag"]}\nplot:         {summary["plot"]}')
