@@ -100,19 +100,21 @@ class Child:
 
 
 def _wait_for_graph(topics, timeout_s, want_subscribers=False):
-    """Wait until every topic has a publisher (or a subscriber); False on timeout."""
+    """
+    Wait until every topic has enough publishers (or subscribers); False on timeout.
+
+    ``topics`` maps a topic to the count it needs (or is a list: one each).
+    """
     import rclpy
+    needs = topics if isinstance(topics, dict) else dict.fromkeys(topics, 1)
     context = rclpy.Context()
     rclpy.init(context=context, args=[])
     node = rclpy.create_node('tire_shell_demo_probe', context=context)
+    count = node.count_subscribers if want_subscribers else node.count_publishers
     try:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if want_subscribers:
-                ready = all(node.count_subscribers(t) > 0 for t in topics)
-            else:
-                ready = all(node.count_publishers(t) > 0 for t in topics)
-            if ready:
+            if all(count(t) >= n for t, n in needs.items()):
                 return True
             time.sleep(0.2)
         return False
@@ -233,7 +235,9 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         recorder = Child('record', [script('tire_shell_record'), '-o', str(recorded),
                                     '--qos-depth', '2000'] + topics, run_dir)
         children.append(recorder)
-        if not _wait_for_graph(topics, 60.0, want_subscribers=True):
+        # Inputs need the recorder's subscription besides the node's before the replay starts.
+        needs = {t: 2 if t.rpartition('/')[2] in INPUTS else 1 for t in topics}
+        if not _wait_for_graph(needs, 60.0, want_subscribers=True):
             raise DemoError(f'the recorder did not subscribe in 60 s: {recorder.log_path}')
         say(f'3/6 recording {len(topics)} topics to {recorded}')
         player = Child('play', [script('tire_shell_play'), str(bag), '--clock',
