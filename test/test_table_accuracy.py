@@ -4,7 +4,7 @@ The default table against the direct solve at random points inside the grid (not
 Goal (issue 4): load within 0.5 %, drag within 0.5 % or 0.5 N (the larger), max pressure within
 0.5 %, patch edges within 1e-3 rad. Measured: met at all but ~0.01 % of random points, and
 those all lie within ONSET_BAND_M above the contact onset H_c(Ω, p0), where the load jumps
-(viscous damping) and the edges bend sharply (docs/readme_table.md). That band is checked
+(viscous damping) and the edges bend sharply (README, Lookup table). That band is checked
 against a stated weaker bound instead.
 """
 
@@ -82,7 +82,7 @@ def test_structural_law_table_matches_the_solve():
     crossing = np.minimum(np.abs(ref['theta_fwd'] - ref['theta0']),
                           np.abs(ref['theta_aft'] - ref['theta0'])) < 0.01
     assert np.all(e['edge'][out & ~crossing] <= 1e-3), np.max(e['edge'][out & ~crossing])
-    # Not asserted, reported in docs/readme_table.md: the structural drag (a small difference
+    # Not asserted, reported in the README (Lookup table): the structural drag (a small difference
     # θF² - θA² at speed) misses its goal by up to ~2x away from the crossing, ~6x near it.
     assert np.all(e['edge'][out & crossing] <= 5e-3)
     # At rest exactly, the rest part answers (the structural law has no loss at Ω = 0).

@@ -7,7 +7,7 @@ default pressure from its first message on. Each wheel is processed in one vecto
 inputs in effect at every wheel-speed message (the node's ``on_input`` mode), one table lookup
 for all of them, one template-based CDR encoding per output topic, one batch write.
 
-The rules are the node's (``tire_shell_ros.node``, docs/readme_node.md), so the values equal a
+The rules are the node's (``tire_shell_ros.node``, the README), so the values equal a
 replay through it:
 
 - an output per wheel-speed message, stamped (header and log time) with that message's log time

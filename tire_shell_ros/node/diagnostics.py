@@ -5,7 +5,7 @@ Each part of the node (an input, the table, the model flags, the recorder) sets 
 own condition. The status level is the worst condition's; the message lists the conditions at
 that level and above WARN, each saying what is wrong and how to fix it.
 
-Levels, as documented in docs/readme_node.md: ERROR means outputs are stopped (an input is
+Levels, as documented in the README: ERROR means outputs are stopped (an input is
 missing, stale or invalid, or the point has no finite solution); WARN means outputs continue
 but need care (clamped to the table, model flags, stale pressure, recording failed).
 """

@@ -4,7 +4,7 @@
 One node per wheel, all names relative, so ``__ns:=/fl`` puts a wheel's topics under ``/fl``.
 The heavy work (the shell model) is done once, in the lookup table; a callback is one table
 lookup (a few microseconds) and three publishes. Behaviour on bad input is documented in
-docs/readme_node.md; in short: invalid, stale or missing inputs stop the outputs (ERROR), points
+the README; in short: invalid, stale or missing inputs stop the outputs (ERROR), points
 outside the table are clamped and flagged (WARN).
 """
 

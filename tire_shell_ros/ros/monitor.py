@@ -13,7 +13,7 @@ cost per message is one copy into the server's queue whatever the message type, 
 client receives are bit-identical to what the publisher sent (no float formatting, NaN survives).
 
 Parameters (read-only, set at start-up with ``--ros-args -p name:=value``): ``port``, ``host``,
-``topics``, ``discovery_period``, ``qos_depth``; see ``docs/readme_monitor.md``.
+``topics``, ``discovery_period``, ``qos_depth``; see the README (Live monitoring).
 """
 
 import functools
