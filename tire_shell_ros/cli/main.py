@@ -7,6 +7,7 @@ only when chosen, so ``tire-shell solve`` never pays for matplotlib or mcap.
 
 import argparse
 import importlib
+import os
 import sys
 
 from tire_shell_ros.cli.errors import CliError
@@ -62,6 +63,10 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f'tire-shell {args.verb}: interrupted', file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # `tire-shell info BAG | head`: the reader left; say nothing more, as Unix tools do.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == '__main__':
