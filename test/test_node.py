@@ -7,6 +7,7 @@ inputs first. Outputs are compared with the direct model solve within the table'
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -43,8 +44,18 @@ class Wheel:
         for items in (self.wrenches, self.patches, self.states, self.diagnostics):
             items.clear()
 
+    def drain(self, quiet_s=0.15, limit_s=3.0):
+        """Spin until no output has arrived for ``quiet_s``: late outputs of earlier sends."""
+        deadline = time.monotonic() + limit_s
+        while time.monotonic() < deadline:
+            before = (len(self.wrenches), len(self.patches), len(self.states))
+            self.peer.spin_for(quiet_s)
+            if (len(self.wrenches), len(self.patches), len(self.states)) == before:
+                return
+
     def send(self, omega_rad_s, deflection_m, expect_output=True):
         """Publish a deflection then a wheel speed; wait for the three outputs if expected."""
+        self.drain()
         self.clear()
         self.deflection.publish(Float64(data=float(deflection_m)))
         # The deflection must be in before the speed triggers the evaluation.
