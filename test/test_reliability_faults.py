@@ -313,10 +313,58 @@ def test_sigint_and_sigterm_at_random_moments_finish_the_bag(log_dir):
         for node in nodes.values():
             node.stop()
     for ns, sig, delay in plan:
-        assert codes[ns] == 0, (sig, nodes[ns].output())
-        assert 'Traceback' not in nodes[ns].output()
+        output = nodes[ns].output()
+        if codes[ns] != 0:
+            # The one known way to fail here: rclpy's wait-set race on shutdown, forced and
+            # marked xfail in test_reliability_interrupt.py. Anything else fails this test.
+            assert codes[ns] == 1 and output.count('Traceback') == 1, (sig, output)
+            assert 'RCLError: failed to initialize wait set' in output, (sig, output)
+        else:
+            assert 'Traceback' not in output
         counts = check_finished_bag(log_dir / f'bag{ns[1:]}')
         assert counts[f'{ns}/wheel_speed'] >= 20
         # Each speed the node took gave one of each output (before it was told to stop).
         assert counts[f'{ns}/tire_wrench'] == counts[f'{ns}/tire_state'] == counts[
             f'{ns}/patch_edges']
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'node/tire_shell_node.py _setup: the table kernel (numba cache) loads on the first lookup, '
+    '~0.3 s inside the first wheel-speed callback, so a 1 kHz stream loses what overflows '
+    'qos_depth (100) meanwhile; a warm-up lookup after load_table would avoid it'))
+def test_first_burst_after_start_up_is_not_dropped(log_dir):
+    ns, name = '/wu', '/wu/tire_shell_node'
+    node = start_node(log_dir, namespace=ns, params={'stale_timeout': 30.0})
+    peer = Peer('reliability_warmup_peer')
+    peer.collect(DiagnosticArray, '/diagnostics')
+    qos = 1000  # the publisher keeps every sample: a loss is the node's queue overflowing
+    speed = peer.publisher(Float64, f'{ns}/wheel_speed', qos)
+    deflection = peer.publisher(Float64, f'{ns}/deflection', qos)
+
+    def received(key):
+        status = latest_status(peer, name)
+        return int(key_values(status).get(key, 0)) if status is not None else 0
+    try:
+        # Match both inputs both ways without a lookup: a speed with no deflection yet is only
+        # "waiting", a deflection alone is only stored.
+        assert peer.publish_until([(speed, Float64(data=30.0))],
+                                  lambda: received('wheel_speed_received') > 0, 60.0)
+        assert peer.publish_until([(deflection, Float64(data=0.02))],
+                                  lambda: received('deflection_received') > 0, 30.0)
+        primed = received('wheel_speed_received')
+        assert received('outputs_published') == 0
+        burst = 300
+        start = time.monotonic()
+        for i in range(burst):  # 1 kHz, 0.3 s: what a wheel encoder sends
+            speed.publish(Float64(data=30.0 + 0.01 * i))
+            delay = start + (i + 1) * 1e-3 - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        peer.spin_until(lambda: received('wheel_speed_received') >= primed + burst, 5.0)
+        peer.spin_for(1.2)  # the periodic status after the burst
+        got = received('wheel_speed_received') - primed
+        assert got == burst, f'{burst - got} of {burst} speeds lost after start-up'
+        assert received('outputs_published') == burst
+    finally:
+        peer.close()
+        assert node.stop() == 0, node.output()

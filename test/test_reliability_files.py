@@ -338,3 +338,22 @@ def test_console_scripts_exit_2_without_traceback(files, venv_bin, ros_env, comm
     assert 'Traceback' not in result.stderr
     assert str(files['text_mcap'] if 'mcap' in command[-1] or 'info' in command
                else files['truncated_table']) in result.stderr
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'cli/bag_process.py run: the "output must not be the input" check compares the two paths '
+    'only; an input given as OUT/x.mcap passes, and --overwrite then deletes OUT/*.mcap, which '
+    'is the input: every topic process does not copy (here /fl/notes) is lost'))
+def test_process_never_overwrites_the_bag_it_reads(files, capsys, tmp_path):
+    bag = tmp_path / 'drive'
+    with BagWriter(bag) as writer:
+        for topic in ('/fl/deflection', '/fl/wheel_speed', '/fl/notes'):
+            writer.add_topic(topic, FLOAT64)
+            writer.write_batch(topic, 1_000_000_000 + np.arange(50) * 10_000_000,
+                               encode_float64(np.full(50, 0.02)))
+    original = (bag / 'drive_0.mcap').read_bytes()
+    code, _out, err = run_cli(capsys, 'process', bag / 'drive_0.mcap', '-o', bag, '--table',
+                              files['good_table'], '--overwrite')
+    assert code == 2, err
+    assert 'input' in err
+    assert (bag / 'drive_0.mcap').read_bytes() == original

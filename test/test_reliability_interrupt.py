@@ -11,8 +11,10 @@ line does), then finish the bag as ``main`` would and read it back with CRC chec
 
 Live, the same thing was seen (docs/readme_reliability.md): 2 of 25 SIGINTs to a recorder
 taking ~50 000 messages/s left a broken bag; one of them came during start-up, before ``main``
-reaches its ``try``. The node is not affected: rclpy's own SIGINT/SIGTERM handlers only shut
-the context down, so its bag is finished by ``destroy_node`` (test_reliability_faults.py).
+reaches its ``try``. The node's bag is not affected: rclpy's own SIGINT/SIGTERM handlers only
+shut the context down, and ``destroy_node`` finishes the bag (test_reliability_faults.py); but
+when the shutdown lands between two executor waits rclpy raises ``RCLError`` instead of
+``ExternalShutdownException`` and the node's ``main`` lets it out (forced here, seen live).
 """
 
 import signal
@@ -176,3 +178,39 @@ def test_sigint_during_start_up_finishes_the_bag(tmp_path, monkeypatch, restore_
         code = 'KeyboardInterrupt escaped main (a traceback)'
     assert code in (0, 130), code
     assert _check_bag(bag) == []
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'node/tire_shell_node.py main: a signal that shuts the context down between two waits '
+    'makes rclpy raise RCLError("failed to initialize wait set: the given context is not '
+    'valid") instead of ExternalShutdownException; main lets it escape: traceback, exit 1'))
+def test_node_main_exits_cleanly_when_the_signal_lands_between_two_waits(
+        tmp_path, monkeypatch, restore_signals):
+    """Seen live (test_reliability_faults, 1 SIGTERM of 4); here the race is forced."""
+    import rclpy
+    import rclpy.executors
+
+    from tire_shell_ros.node import tire_shell_node
+
+    implementation = rclpy.executors._rclpy
+    real_wait_set = implementation.WaitSet
+    calls = [0]
+
+    def wait_set_after_a_signal(*args, **kwargs):
+        calls[0] += 1
+        if calls[0] == 3:
+            # What rclpy's SIGINT/SIGTERM handler does, at the worst moment: the executor has
+            # checked the context and is about to build its wait set.
+            rclpy.try_shutdown()
+        return real_wait_set(*args, **kwargs)
+    monkeypatch.setattr(implementation, 'WaitSet', wait_set_after_a_signal)
+    bag = tmp_path / 'node_bag'
+    try:
+        code = tire_shell_node.main(['tire_shell_node', '--ros-args', '-r', '__ns:=/race',
+                                     '-p', 'record:=true', '-p', f'record_path:={bag}'])
+    except Exception as exc:  # noqa: BLE001 - escaping main is the bug: a traceback
+        code = f'{type(exc).__name__} escaped main: {exc}'
+    finally:
+        monkeypatch.undo()
+    assert _check_bag(bag) == []
+    assert code == 0, code
