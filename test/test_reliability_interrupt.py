@@ -1,20 +1,18 @@
 """
 Ctrl-C at the worst moment for ``tire_shell_record`` (issue 8), made deterministic.
 
-``tire_shell_record`` handles SIGINT/SIGTERM with a Python handler (``record._interrupt``) that
-raises ``KeyboardInterrupt`` wherever the main thread happens to be, and ``main`` then calls
-``BagWriter.finish()``. CPython runs that handler between two bytecodes, so under load it can
-land inside ``BagWriter.write`` or ``_close_chunk``, half-way through updating the open chunk,
-its index or the file offset. These tests put the handler's call at every line the writer runs
-(a trace function calls ``record._interrupt`` there, which is what a signal arriving at that
-line does), then finish the bag as ``main`` would and read it back with CRC checks.
-
-Live, the same thing was seen (docs/readme_reliability.md): 2 of 25 SIGINTs to a recorder
-taking ~50 000 messages/s left a broken bag; one of them came during start-up, before ``main``
-reaches its ``try``. The node's bag is not affected: rclpy's own SIGINT/SIGTERM handlers only
-shut the context down, and ``destroy_node`` finishes the bag (test_reliability_faults.py); but
-when the shutdown lands between two executor waits rclpy raises ``RCLError`` instead of
-``ExternalShutdownException`` and the node's ``main`` lets it out (forced here, seen live).
+``tire_shell_record`` handles SIGINT/SIGTERM with a Python handler (``record._interrupt``).
+CPython runs a handler between two bytecodes, so under load it lands anywhere, also inside
+``BagWriter.write`` or ``_close_chunk``. It used to raise ``KeyboardInterrupt`` there and left
+a half-updated writer to finish (2 of 25 live SIGINTs broke a bag); now it only sets
+``record.STOP``, which the take loop checks between takes. These tests call the handler at
+every line the writer runs (a trace function calls ``record._interrupt`` there, which is what a
+signal arriving at that line does), stop as the take loop does, finish the bag as ``main``
+would and read it back with CRC checks; and raise the signal during start-up, before the take
+loop runs. The node's bag is not affected: rclpy's own SIGINT/SIGTERM handlers only shut the
+context down and ``destroy_node`` finishes the bag (test_reliability_faults.py); when the
+shutdown lands between two executor waits rclpy raises ``RCLError`` instead of
+``ExternalShutdownException``, which the node's ``main`` now treats as the shutdown it is.
 """
 
 import signal
@@ -58,16 +56,18 @@ def _record_with_interrupt(bag, k):
     for i in range(PRIMED):
         writer.write(TOPIC, datas[i], 1_000_000_000 + i * 1_000_000)
     tracer, seen = _interrupt_at_line(k)
-    interrupted = False
+    record.STOP.clear()
     sys.settrace(tracer)
     try:
         for i in range(PRIMED, PRIMED + IN_WINDOW):
+            if record.STOP.is_set():      # Recorder.spin checks between takes
+                break
             writer.write(TOPIC, datas[i], 1_000_000_000 + i * 1_000_000)
             writer.flush_if_due()
-    except KeyboardInterrupt:
-        interrupted = True
     finally:
         sys.settrace(None)
+    interrupted = record.STOP.is_set()
+    record.STOP.clear()
     problems = []
     try:
         writer.finish()          # main's finally; it reports BagError, anything else escapes
@@ -103,10 +103,8 @@ def _check_bag(bag):
     return problems
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'ros/record.py: _interrupt raises KeyboardInterrupt inside BagWriter.write/_close_chunk; '
-    'main then finishes a half-updated writer (index past its chunk, wrong offsets, IndexError)'))
 def test_sigint_anywhere_in_a_write_leaves_a_whole_bag(tmp_path):
+    """The handler only sets record.STOP, at any line of the writer; the bag stays whole."""
     failures = {}
     k = 0
     while True:
@@ -158,10 +156,6 @@ def restore_signals():
         signal.signal(sig, handler)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'ros/record.py main: the BagWriter exists before rclpy.init/create_node/discover, which '
-    'run outside the try/finally that finishes it: Ctrl-C during start-up leaves an unfinished '
-    'bag without metadata.yaml and a traceback'))
 def test_sigint_during_start_up_finishes_the_bag(tmp_path, monkeypatch, restore_signals):
     import rclpy
     real_create_node = rclpy.create_node

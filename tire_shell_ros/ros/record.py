@@ -17,6 +17,7 @@ import contextlib
 import importlib
 import signal
 import sys
+import threading
 import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -200,12 +201,12 @@ class Recorder:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         started = time.monotonic()
         next_house_keeping = started
-        timeout_ns = int(period_s * 1e9)
+        timeout_ns = int(min(period_s, STOP_CHECK_S) * 1e9)
         write = self.writer.write
         now_ns = time.time_ns
         use_sim_time = self.use_sim_time
         clock = self.clock
-        while context.ok():
+        while context.ok() and not STOP.is_set():
             now = time.monotonic()
             if now >= next_house_keeping:
                 self.discover()
@@ -233,6 +234,8 @@ class Recorder:
                     take = sub.handle.take_message
                     msg_type = sub.msg_type
                     for _ in range(100_000):
+                        if STOP.is_set():
+                            return
                         got = take(msg_type, True)
                         if got is None:
                             break
@@ -247,8 +250,16 @@ class Recorder:
                             return
 
 
+# Set by SIGINT/SIGTERM; the take loop stops at its next check. The handler never raises:
+# an exception landing inside BagWriter.write would leave a half-updated writer to finish.
+STOP = threading.Event()
+# The longest the take loop waits before it looks at STOP again [s].
+STOP_CHECK_S = 0.1
+
+
 def _interrupt(_signum, _frame):
-    raise KeyboardInterrupt
+    """Ask the recorder to stop and finish its bag (SIGINT, SIGTERM)."""
+    STOP.set()
 
 
 def main(argv=None):
@@ -262,38 +273,41 @@ def main(argv=None):
     if not args.topics and not args.all:
         print('tire_shell_record: error: name topics to record, or --all', file=sys.stderr)
         return 2
-    try:
-        writer = BagWriter(
-            args.output, compression=args.compression, chunk_size=args.chunk_size,
-            max_chunk_duration_ns=int(args.max_chunk_duration * 1e9),
-            max_bagfile_size=args.max_bag_size,
-            max_bagfile_duration_ns=int(args.max_bag_duration * 1e9), overwrite=args.overwrite)
-    except BagError as exc:
-        print(f'tire_shell_record: error: {exc}', file=sys.stderr)
-        return 2
-    # Python's own signal handling (not rclpy's): SIGINT and SIGTERM both raise
-    # KeyboardInterrupt in the take loop, which then finishes the bag.
+    # Python's own signal handling (not rclpy's): SIGINT and SIGTERM set STOP, the take loop
+    # returns, and the finally below finishes the bag; also when they come during start-up.
+    STOP.clear()
     rclpy.init(args=only_ros_args(argv), signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    node = rclpy.create_node(NODE_NAME)
-    recorder = Recorder(node, writer, args.topics, args.all, args.qos_depth)
-    started = time.monotonic()
-    recorder.discover()
-    if recorder.missing():
-        print(f"Waiting for topics: {', '.join(recorder.missing())}", flush=True)
     code = 0
+    writer = node = recorder = None
+    started = time.monotonic()
     try:
-        recorder.spin(node.context, period_s=args.discovery_period, duration_s=args.duration)
-    except KeyboardInterrupt:
-        pass
-    finally:
+        node = rclpy.create_node(NODE_NAME)
         try:
-            writer.finish()
+            writer = BagWriter(
+                args.output, compression=args.compression, chunk_size=args.chunk_size,
+                max_chunk_duration_ns=int(args.max_chunk_duration * 1e9),
+                max_bagfile_size=args.max_bag_size,
+                max_bagfile_duration_ns=int(args.max_bag_duration * 1e9),
+                overwrite=args.overwrite)
         except BagError as exc:
             print(f'tire_shell_record: error: {exc}', file=sys.stderr)
-            code = 1
-        node.destroy_node()
+            return 2
+        recorder = Recorder(node, writer, args.topics, args.all, args.qos_depth)
+        recorder.discover()
+        if recorder.missing() and not STOP.is_set():
+            print(f"Waiting for topics: {', '.join(recorder.missing())}", flush=True)
+        recorder.spin(node.context, period_s=args.discovery_period, duration_s=args.duration)
+    finally:
+        if writer is not None:
+            try:
+                writer.finish()
+            except BagError as exc:
+                print(f'tire_shell_record: error: {exc}', file=sys.stderr)
+                code = 1
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
     if recorder.error is not None:
         code = 1
