@@ -314,13 +314,9 @@ def test_sigint_and_sigterm_at_random_moments_finish_the_bag(log_dir):
             node.stop()
     for ns, sig, delay in plan:
         output = nodes[ns].output()
-        if codes[ns] != 0:
-            # The one known way to fail here: rclpy's wait-set race on shutdown, forced and
-            # marked xfail in test_reliability_interrupt.py. Anything else fails this test.
-            assert codes[ns] == 1 and output.count('Traceback') == 1, (sig, output)
-            assert 'RCLError: failed to initialize wait set' in output, (sig, output)
-        else:
-            assert 'Traceback' not in output
+        # rclpy's wait-set race on shutdown (forced in test_reliability_interrupt.py) is
+        # handled as the shutdown it is: every stop is clean.
+        assert codes[ns] == 0 and 'Traceback' not in output, (sig, output)
         counts = check_finished_bag(log_dir / f'bag{ns[1:]}')
         assert counts[f'{ns}/wheel_speed'] >= 20
         # Each speed the node took gave one of each output (before it was told to stop).
@@ -328,10 +324,6 @@ def test_sigint_and_sigterm_at_random_moments_finish_the_bag(log_dir):
             f'{ns}/patch_edges']
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'node/tire_shell_node.py _setup: the table kernel (numba cache) loads on the first lookup, '
-    '~0.3 s inside the first wheel-speed callback, so a 1 kHz stream loses what overflows '
-    'qos_depth (100) meanwhile; a warm-up lookup after load_table would avoid it'))
 def test_first_burst_after_start_up_is_not_dropped(log_dir):
     ns, name = '/wu', '/wu/tire_shell_node'
     node = start_node(log_dir, namespace=ns, params={'stale_timeout': 30.0})

@@ -174,10 +174,6 @@ def test_sigint_during_start_up_finishes_the_bag(tmp_path, monkeypatch, restore_
     assert _check_bag(bag) == []
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'node/tire_shell_node.py main: a signal that shuts the context down between two waits '
-    'makes rclpy raise RCLError("failed to initialize wait set: the given context is not '
-    'valid") instead of ExternalShutdownException; main lets it escape: traceback, exit 1'))
 def test_node_main_exits_cleanly_when_the_signal_lands_between_two_waits(
         tmp_path, monkeypatch, restore_signals):
     """Seen live (test_reliability_faults, 1 SIGTERM of 4); here the race is forced."""

@@ -25,6 +25,7 @@ from rclpy.exceptions import (
     ParameterException,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time as RosTime
@@ -70,10 +71,15 @@ def load_table(config):
     from tire_shell_ros.table import default_table, TableError, TireTable
     try:
         if config.table_path:
-            return TireTable.load(config.table_path, loss_law=config.loss_law)
-        return default_table(config.tire, loss_law=config.loss_law)
+            table = TireTable.load(config.table_path, loss_law=config.loss_law)
+        else:
+            table = default_table(config.tire, loss_law=config.loss_law)
     except (TableError, OSError, ValueError) as exc:
         raise StartupError(f'cannot load the lookup table: {exc}') from None
+    # Warm up: the first lookup loads the compiled kernel (~0.3 s). Inside the first
+    # wheel-speed callback it made a 1 kHz stream overflow qos_depth.
+    table.lookup(1.0, 0.02, config.inflation_pressure)
+    return table
 
 
 def guarded(role):
@@ -618,6 +624,11 @@ def main(args=None):
         spin(executor, node.executor_name)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # A signal that shuts the context down between two executor waits surfaces as
+        # "failed to initialize wait set" (ros2/rclpy#398): that is the shutdown, not a fault.
+        if rclpy.ok():
+            raise
     except StartupError as exc:
         print(f'{NODE_NAME}: {exc}', file=sys.stderr)
         code = 2
