@@ -167,21 +167,16 @@ BAD_BAGS = [
     ('missing_file_bag', 'missing'),
     ('json_mcap', 'json'),
 ]
-# A foreign MCAP with the right topic and type names but JSON messages: decode_float64 reads
-# any >= 12-byte message as CDR, so process and plot turn JSON text into numbers (3.9e252
-# rad/s, clamped and published as an estimate) instead of refusing the file.
-FOREIGN_ENCODING = pytest.mark.xfail(strict=True, reason=(
-    'bag/cdr.decode_float64 does not check the CDR encapsulation header and '
-    'process/bag_series ignore the channel message encoding: JSON bytes become numbers'))
 
 
-def bad_bags(*leave_out, xfail=()):
-    """BAD_BAGS without ``leave_out``; the ``xfail`` names marked FOREIGN_ENCODING."""
-    return [pytest.param(name, words, marks=[FOREIGN_ENCODING] if name in xfail else [])
-            for name, words in BAD_BAGS if name not in leave_out]
+# A foreign MCAP with the right topic and type names but JSON messages: process and plot must
+# refuse it (they used to decode any 12-byte message as CDR: 3.9e252 rad/s estimates).
+def bad_bags(*leave_out):
+    """Return BAD_BAGS without ``leave_out``."""
+    return [pytest.param(name, words) for name, words in BAD_BAGS if name not in leave_out]
 
 
-@pytest.mark.parametrize('name, words', bad_bags(xfail=('json_mcap',)))
+@pytest.mark.parametrize('name, words', bad_bags())
 def test_process_names_the_bad_bag(files, capsys, name, words):
     path = files[name]
     out_bag = files['root'] / f'processed_{name}'
@@ -190,7 +185,7 @@ def test_process_names_the_bad_bag(files, capsys, name, words):
     expect_clean_error(code, err, path, words)
 
 
-@pytest.mark.parametrize('name, words', bad_bags(xfail=('json_mcap',)))
+@pytest.mark.parametrize('name, words', bad_bags())
 def test_plot_names_the_bad_bag(files, capsys, name, words):
     path = files[name]
     png = files['root'] / f'plot_{name}.png'
@@ -228,16 +223,15 @@ def test_play_names_the_bad_bag(files, capsys, name, words):
     code = play(['tire_shell_play', str(path), '--rate', '1000'])
     _out, err = capsys.readouterr()
     if name == 'json_mcap':
-        # Every topic is skipped with its reason, and the verdict is clean; the xfail test
+        # Every topic is skipped with its reason, and the verdict is clean; the test
         # below wants the verdict to name the bag too.
         assert code == 2 and 'serialization json is not cdr' in err and 'Traceback' not in err
-        assert err.strip().splitlines()[-1] == 'tire_shell_play: error: nothing to play'
+        assert err.strip().splitlines()[-1] == (
+            f'tire_shell_play: error: nothing to play in {path}')
         return
     expect_clean_error(code, err, path, words)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "ros/play.py main: 'nothing to play' does not name the bag it could not play"))
 def test_play_nothing_to_play_names_the_bag(files, capsys):
     from tire_shell_ros.ros.play import main as play
     code = play(['tire_shell_play', str(files['json_mcap'])])
@@ -259,9 +253,6 @@ def test_play_stops_cleanly_at_a_corrupt_chunk(files, capsys):
     assert 'Published ' in out
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'bag/repair.py repair_bag rewrites only unfinished files: a finished file with a chunk '
-    "that fails its CRC gets 'nothing to repair', and process keeps refusing it"))
 def test_repair_recovers_a_finished_bag_with_a_corrupt_chunk(files, capsys, tmp_path):
     path = tmp_path / 'corrupt_bag'
     shutil.copytree(files['corrupt_bag'], path)
@@ -340,10 +331,6 @@ def test_console_scripts_exit_2_without_traceback(files, venv_bin, ros_env, comm
                else files['truncated_table']) in result.stderr
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'cli/bag_process.py run: the "output must not be the input" check compares the two paths '
-    'only; an input given as OUT/x.mcap passes, and --overwrite then deletes OUT/*.mcap, which '
-    'is the input: every topic process does not copy (here /fl/notes) is lost'))
 def test_process_never_overwrites_the_bag_it_reads(files, capsys, tmp_path):
     bag = tmp_path / 'drive'
     with BagWriter(bag) as writer:

@@ -61,6 +61,14 @@ def decode_float64(datas, where='messages'):
     if count == 0:
         return np.zeros(0)
     joined = b''.join(datas)
+    headers_ok = len(joined) == 12 * count and bool(np.all(
+        np.frombuffer(joined, dtype=np.uint8).reshape(count, 12)[:, :2]
+        == np.frombuffer(CDR_LE[:2], dtype=np.uint8)))
+    if not headers_ok:
+        for i, data in enumerate(datas):
+            if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+                raise BagFormatError(f'{where}: message {i} is not plain CDR (encapsulation '
+                                     f'header {bytes(data[:4])!r})')
     if len(joined) == 12 * count:
         packed = np.frombuffer(joined, dtype=_FLOAT64_DTYPE)
         headers = np.frombuffer(joined, dtype=np.uint8).reshape(count, 12)[:, :4]

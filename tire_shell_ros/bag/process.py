@@ -73,6 +73,9 @@ def wheel_namespaces(topics, wanted=None):
     for topic, info in topics.items():
         ns, _, leaf = topic.rpartition('/')
         if leaf in INPUT_NAMES and info.msg_type == FLOAT64:
+            if info.serialization_format != 'cdr':
+                raise BagError(f'{topic}: serialization {info.serialization_format} is not '
+                               'cdr; tire-shell process reads CDR bags (as rosbag2 writes)')
             names.setdefault(ns, set()).add(leaf)
     found = sorted(ns for ns, leaves in names.items() if {'wheel_speed', 'deflection'} <= leaves)
     if wanted:
@@ -243,7 +246,10 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
     started = time.perf_counter()
     reader = BagReader(in_path)
     try:
-        namespaces = wheel_namespaces(reader.topics, wheels)
+        try:
+            namespaces = wheel_namespaces(reader.topics, wheels)
+        except BagError as exc:
+            raise BagError(f'{in_path}: {exc}') from None
         if not namespaces:
             have = ', '.join(sorted(reader.topics)) or 'none'
             raise BagError(f'{in_path}: no wheel found: need <ns>/wheel_speed and '

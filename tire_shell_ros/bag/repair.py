@@ -61,9 +61,20 @@ def _rewrite(scan, target, compression):
     return tmp_dir / writer._files[0]['path'], tmp_dir, report
 
 
+def _damaged_chunks(scan):
+    """Count the chunks of a file that fail their CRC or do not decompress."""
+    damaged = 0
+    for source in scan.sources:
+        try:
+            scan.extract(source, set(scan.channels))
+        except BagFormatError:
+            damaged += 1
+    return damaged
+
+
 def repair_bag(path, *, keep_original=True, compression='zstd'):
     """
-    Finish every unfinished ``.mcap`` of a bag and (re)write its ``metadata.yaml``.
+    Finish every unfinished or damaged ``.mcap`` of a bag and (re)write its ``metadata.yaml``.
 
     Parameters
     ----------
@@ -108,16 +119,20 @@ def repair_bag(path, *, keep_original=True, compression='zstd'):
     for file_path in files:
         scan = _FileScan(file_path, 0)
         try:
-            finished = scan.finished
-            if not finished:
+            # A finished file can still hold a chunk that fails its CRC: rewrite it too.
+            damaged = _damaged_chunks(scan) if scan.finished else 0
+            whole = scan.finished and not damaged
+            if not whole:
                 orig = file_path.with_name(file_path.name + '.orig')
                 if keep_original and orig.exists():
                     raise BagError(f'{orig} exists: move it away before repairing {file_path} '
                                    'again (it may be the only copy of the original data)')
                 new_file, tmp_dir, report = _rewrite(scan, file_path, compression)
+                if damaged:
+                    report['problem'] = f'{damaged} chunk(s) fail their CRC or do not decode'
         finally:
             scan.close()
-        if not finished:
+        if not whole:
             try:
                 if keep_original:
                     try:

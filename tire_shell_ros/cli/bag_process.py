@@ -40,8 +40,11 @@ def run(args):
     from tire_shell_ros.bag.process import process_bag, ProcessOptions
     from tire_shell_ros.table import default_table, TableError, TireTable
 
-    if pathlib.Path(args.output).resolve() == pathlib.Path(args.bag).resolve():
-        raise CliError('the output bag must not be the input bag')
+    source, target = pathlib.Path(args.bag).resolve(), pathlib.Path(args.output).resolve()
+    if source == target or target in source.parents:
+        # --overwrite empties the output folder first: that would delete the input.
+        raise CliError(f'the input {args.bag} is (inside) the output {args.output}: '
+                       'write the output bag somewhere else')
     if pathlib.Path(args.output).exists() and not args.overwrite:
         raise CliError(f'{args.output} exists; pass --overwrite to replace it')
     if not args.stale_timeout > 0:

@@ -10,6 +10,7 @@ import dataclasses
 import numpy as np
 
 from tire_shell_ros.bag.cdr import decode_float64
+from tire_shell_ros.bag.errors import BagFormatError
 from tire_shell_ros.bag.reader import BagReader
 from tire_shell_ros.bag.tire_messages import decode_multiarray, decode_wrench_stamped
 
@@ -49,6 +50,10 @@ def read_bag_series(path):
         wanted = {t: i for t, i in reader.topics.items()
                   if _wheel_of(t)[1] in ('wheel_speed', 'deflection', 'tire_state',
                                          'tire_wrench', 'patch_edges')}
+        for topic, info in wanted.items():
+            if info.serialization_format != 'cdr':
+                raise BagFormatError(f'{path}: {topic}: serialization '
+                                     f'{info.serialization_format} is not cdr')
         raw = reader.read_topics(list(wanted))
         start_ns = reader.start_time_ns
     wheels = {}

@@ -188,7 +188,7 @@ def main(argv=None):
         for topic, reason in sorted(player.skipped.items()):
             print(f'Skipping {topic}: {reason}', file=sys.stderr, flush=True)
         if not player.publishers:
-            print('tire_shell_play: error: nothing to play', file=sys.stderr)
+            print(f'tire_shell_play: error: nothing to play in {args.bag}', file=sys.stderr)
             code = 2
         else:
             if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
