@@ -35,8 +35,9 @@
     wheel_speed_source: 'topic'
     # JointState topic (relative to the wheel's namespace, or absolute: /joint_states).
     joint_state_topic: 'joint_states'
-    # Executor: single_threaded (rclpy default) | events (rclpy.experimental.EventsExecutor).
-    executor: 'single_threaded'
+    # Executor: events (rclpy.experimental.EventsExecutor; 4 wheels x 1 kHz without drops in the
+    # soak, bench/soak.py) | single_threaded (rclpy's default; drops at that rate here).
+    executor: 'events'
     # Period of the /diagnostics status [s].
     diagnostics_period: 1.0
     # Simulated time from /clock (vehicle simulators).

@@ -186,8 +186,12 @@ def test_recording_writes_inputs_and_outputs_and_never_overwrites(setup):
     assert speeds[-20:] == [20.0 + i for i in range(20)]
     assert len(by_topic['/rec/deflection']) >= 1
     assert len(speeds) >= 20 + primed
+    # A priming speed that beat the first deflection to the node gave no output (by design).
+    first_deflection = min(m.log_time_ns for m in by_topic['/rec/deflection'])
+    answered = [m for m in by_topic['/rec/wheel_speed'] if m.log_time_ns >= first_deflection]
+    assert len(answered) >= len(speeds) - primed - 1
     for topic in ('/rec/tire_wrench', '/rec/tire_state', '/rec/patch_edges'):
-        assert len(by_topic[topic]) == len(speeds)
+        assert len(by_topic[topic]) == len(answered)
     last = by_topic['/rec/tire_wrench'][-1]
     assert last.msg_type == 'geometry_msgs/msg/WrenchStamped'
     decoded = deserialize_message(last.data, WrenchStamped)
