@@ -107,9 +107,9 @@ def wheel_outputs(table, speed, deflection, pressure, options):
     Returns
     -------
     dict
-        ``stamps_ns`` of the published outputs and ``fields`` {name: array}; ``all_stamps_ns``
-        of every wheel-speed message and ``skipped``, the messages that gave no output, per
-        reason.
+        ``stamps_ns`` of the published outputs and ``fields`` {name: array};
+        ``skipped_stamps_ns`` of the wheel-speed messages that gave no output and ``skipped``,
+        their counts per reason.
 
     """
     t_speed, omega = speed
@@ -145,7 +145,7 @@ def wheel_outputs(table, speed, deflection, pressure, options):
     return {
         'stamps_ns': t_speed[publish],
         'fields': fields,
-        'all_stamps_ns': t_speed,
+        'skipped_stamps_ns': t_speed[~publish],
         'skipped': {
             'no_deflection_yet': int(np.count_nonzero(~has_defl)),
             'stale_deflection': int(np.count_nonzero(has_defl & defl_stale)),
@@ -189,10 +189,8 @@ def diagnostics_messages(ns, stamps_ns, flags, skipped_stamps_ns):
     """One DiagnosticArray per second of input per wheel: level and message from the flags."""
     if len(stamps_ns) == 0 and len(skipped_stamps_ns) == 0:
         return [], []
-    start = int(min(stamps_ns.min() if len(stamps_ns) else skipped_stamps_ns.min(),
-                    skipped_stamps_ns.min() if len(skipped_stamps_ns) else np.iinfo(np.int64).max))
-    end = int(max(stamps_ns.max() if len(stamps_ns) else start,
-                  skipped_stamps_ns.max() if len(skipped_stamps_ns) else start))
+    every = np.concatenate([stamps_ns, skipped_stamps_ns])
+    start, end = int(every.min()), int(every.max())
     times, datas = [], []
     name = f'tire_shell_node: {ns.strip("/") or "tire"}'
     for second in range(start, end + 1, SECOND_NS):
@@ -305,10 +303,8 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
                 summary['messages_out'] += len(datas)
             summary['skipped'][ns] = out['skipped']
             if options.diagnostics:
-                all_stamps = out['all_stamps_ns']
-                published = np.isin(all_stamps, stamps)
                 diagnostics.append(diagnostics_messages(ns, stamps, fields['flags'],
-                                                        all_stamps[~published]))
+                                                        out['skipped_stamps_ns']))
             say(f'{ns or "/"}: {len(stamps)} outputs, skipped {out["skipped"]}')
         for times, datas in diagnostics:
             writer.write_batch('/diagnostics', times, datas)

@@ -123,12 +123,13 @@ def _wait_for_graph(topics, timeout_s, want_subscribers=False):
         rclpy.shutdown(context=context)
 
 
-def _state_series(bag, topic):
+def _state_series(bag):
+    """Every ``<ns>/tire_state`` of a bag in one read: {topic: (n, len(STATE_FIELDS)) rows}."""
     with BagReader(bag) as reader:
-        if topic not in reader.topics:
-            return np.zeros((0, len(STATE_FIELDS)))
-        _times, datas = reader.read_topic(topic)
-    return decode_multiarray(datas, where=topic)[1]
+        topics = [t for t in reader.topics if t.endswith('/tire_state')]
+        raw = reader.read_topics(topics)
+    return {t: decode_multiarray(datas, where=t)[1] if datas
+            else np.zeros((0, len(STATE_FIELDS))) for t, (_times, datas) in raw.items()}
 
 
 def _compare(live, reference):
@@ -264,10 +265,11 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
     per_wheel = {}
     with BagReader(recorded) as reader:
         counts = {t: i.message_count for t, i in reader.topics.items()}
+    live, reference = _state_series(recorded), _state_series(offline)
+    empty = np.zeros((0, len(STATE_FIELDS)))
     for wheel in wheels:
-        live = _state_series(recorded, f'/{wheel}/tire_state')
-        reference = _state_series(offline, f'/{wheel}/tire_state')
-        per_wheel[wheel] = _compare(live, reference)
+        topic = f'/{wheel}/tire_state'
+        per_wheel[wheel] = _compare(live.get(topic, empty), reference.get(topic, empty))
         per_wheel[wheel]['inputs'] = counts.get(f'/{wheel}/wheel_speed', 0)
     for wheel, counters in _node_counters(recorded).items():
         if wheel in per_wheel:
