@@ -7,7 +7,6 @@ launch/tire_shell.launch.py does (its ``wheel_node_settings`` and ``ros_argument
 the ``launch`` package itself is not installable here.
 """
 
-import importlib.util
 import os
 import pathlib
 import shutil
@@ -137,13 +136,9 @@ def launch_file_path():
     return paths.share_dir() / 'launch' / LAUNCH_FILE
 
 
-def load_launch_module(path=None):
-    """Import the launch file as a module (it imports ``launch`` only when generating)."""
-    path = pathlib.Path(path or launch_file_path())
-    spec = importlib.util.spec_from_file_location('tire_shell_launch', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def load_launch_module():
+    """Import the installed launch file as a module (``paths.load_launch_module``)."""
+    return paths.load_launch_module()
 
 
 def launch_wheels(params_file, log_dir, extra_params=None, env=None, wheels=None):

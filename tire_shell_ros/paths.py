@@ -4,6 +4,7 @@ Where the package's installed files are: config, launch, sample bags, table cach
 Works in a colcon install (ament index), a plain venv (``<prefix>/share``) and a source tree.
 """
 
+import importlib.util
 import os
 import pathlib
 import sys
@@ -52,3 +53,17 @@ def cache_dir():
     path = pathlib.Path(root)
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def load_launch_module():
+    """
+    Import the installed ``launch/tire_shell.launch.py`` as a module.
+
+    It imports ``launch`` only inside ``generate_launch_description``, so tools without the
+    launch package (tests, benches, the demo) can use its ``wheel_node_settings``.
+    """
+    path = share_dir() / 'launch' / 'tire_shell.launch.py'
+    spec = importlib.util.spec_from_file_location('tire_shell_launch', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -13,7 +13,6 @@ Every child gets loopback-only DDS and the caller's ROS_DOMAIN_ID.
 """
 
 import datetime
-import importlib.util
 import os
 import pathlib
 import shutil
@@ -60,15 +59,6 @@ def child_env():
     env.setdefault('ROS_DOMAIN_ID', '42')
     env['PYTHONUNBUFFERED'] = '1'
     return env
-
-
-def load_launch_module():
-    """Import the installed launch file (it imports ``launch`` only to generate)."""
-    path = paths.share_dir() / 'launch' / 'tire_shell.launch.py'
-    spec = importlib.util.spec_from_file_location('tire_shell_launch', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 class Child:
@@ -207,7 +197,7 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
     say(f'1/6 lookup table {tire} {loss_law}: ready in {summary["table_s"]:.2f} s '
         f'({table.path})')
 
-    launch = load_launch_module()
+    launch = paths.load_launch_module()
     params_file = paths.config_dir() / 'params.yaml'
     extra = run_dir / 'demo_params.yaml'
     extra.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
