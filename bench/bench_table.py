@@ -74,6 +74,15 @@ def main():
     print(f'batch of {n}: table {n / batch / 1e6:.2f} M points/s ({batch:.3f} s, goal > 5 M/s),'
           f' RegularGridInterpolator {n / batch_rgi / 1e6:.2f} M points/s ({batch_rgi:.3f} s),'
           f' ratio {batch_rgi / batch:.1f}x')
+    # The same batch on the serial loop alone (what a busy machine with one free core gets).
+    parallel_min = kernels.PARALLEL_MIN_POINTS
+    kernels.PARALLEL_MIN_POINTS = n + 1
+    try:
+        serial = best_of(lambda: table.lookup(omega, H, p), repeat=3, number=1)
+    finally:
+        kernels.PARALLEL_MIN_POINTS = parallel_min
+    print(f'  of which: serial loop only {n / serial / 1e6:.2f} M points/s; thread pool of '
+          f'{kernels.threads()} gives {serial / batch:.2f}x')
     inv = best_of(lambda: table.deflection_for_load(2000.0, 82.0, 165474.18), repeat=3,
                   number=20)
     print(f'inverse (deflection for load), one point: {inv * 1e6:.0f} µs')

@@ -175,22 +175,17 @@ class TireTable:
                                          for x in (omega_rad_s, deflection_m, pressure_Pa)))
         shape = om.shape
         om, H, p = om.ravel(), H.ravel(), p.ravel()
-        with np.errstate(invalid='ignore'):
-            invalid = ~(np.isfinite(om) & np.isfinite(H) & np.isfinite(p) & (H >= 0.0)
-                        & (p >= 0.0))
         part = self.rolling
-        flags = np.where(om < 0.0, _REVERSED, 0).astype(np.int64)
-        oa = np.abs(om)
-        oc = np.clip(oa, part.o_min, part.o_max)
-        hc = np.clip(H, part.h_min, part.h_max)
-        pc = np.clip(p, part.p_min, part.p_max)
-        flags |= np.where((oc != oa) | (hc != H) | (pc != p), _OUT, 0)
-        if invalid.any():
-            oc = np.where(invalid, part.o_min, oc)
-            hc = np.where(invalid, part.h_min, hc)
-            pc = np.where(invalid, part.p_min, pc)
-            flags = np.where(invalid, _INVALID, flags)
-        return oc, hc, pc, flags, invalid, shape, (om, H, p)
+        limits = (part.o_min, part.o_max, part.h_min, part.h_max, part.p_min, part.p_max)
+        if kernels.CLAMP_KERNEL is not None:
+            n = om.size
+            oc, hc, pc = np.empty(n), np.empty(n), np.empty(n)
+            flags = np.empty(n, dtype=np.int64)
+            invalid = np.empty(n, dtype=bool)
+            kernels.CLAMP_KERNEL(om, H, p, *limits, _REVERSED, _OUT, _INVALID, oc, hc, pc, flags,
+                                 invalid)
+            return oc, hc, pc, flags, invalid, shape, (om, H, p)
+        return (*_clamp_numpy(om, H, p, *limits), shape, (om, H, p))
 
     def _interpolate(self, oc, hc, pc):
         """All stored fields (N, F) and cell flags at clamped valid 1-D inputs."""
@@ -233,13 +228,16 @@ class TireTable:
         oc, hc, pc, flags, invalid, shape, raw = self._clamp_arrays(
             omega_rad_s, deflection_m, pressure_Pa)
         values, cell = self._interpolate(oc, hc, pc)
-        flags |= np.where(invalid, 0, cell)
-        if invalid.any():
+        any_invalid = invalid.any()
+        if any_invalid:
+            flags |= np.where(invalid, 0, cell)
             values[invalid] = np.nan
+        else:
+            flags |= cell
         out = {name: values[:, k].reshape(shape) for k, name in enumerate(self.fields)}
         speed = oc * self.a0
         theta0 = np.arccos(1.0 - hc / self.a0)
-        if invalid.any():
+        if any_invalid:
             oc, hc, pc = (np.where(invalid, r, c) for r, c in zip(raw, (oc, hc, pc)))
             speed = np.where(invalid, np.nan, speed)
             theta0 = np.where(invalid, np.nan, theta0)
@@ -370,6 +368,25 @@ class TireTable:
                 f"{axes['deflection']['max']:g} m ({self.rolling.rows} rows in "
                 f"{self.rolling.segments} segments), p0 {axes['pressure']['min']:g}.."
                 f"{axes['pressure']['max']:g} Pa ({axes['pressure']['count']} nodes)")
+
+
+def _clamp_numpy(om, H, p, o_min, o_max, h_min, h_max, p_min, p_max):
+    """``kernels._clamp_loop`` in numpy: (clamped Ω, H, p0, flags, invalid) of 1-D inputs."""
+    with np.errstate(invalid='ignore'):
+        invalid = ~(np.isfinite(om) & np.isfinite(H) & np.isfinite(p) & (H >= 0.0)
+                    & (p >= 0.0))
+    flags = np.where(om < 0.0, _REVERSED, 0).astype(np.int64)
+    oa = np.abs(om)
+    oc = np.clip(oa, o_min, o_max)
+    hc = np.clip(H, h_min, h_max)
+    pc = np.clip(p, p_min, p_max)
+    flags |= np.where((oc != oa) | (hc != H) | (pc != p), _OUT, 0)
+    if invalid.any():
+        oc = np.where(invalid, o_min, oc)
+        hc = np.where(invalid, h_min, hc)
+        pc = np.where(invalid, p_min, pc)
+        flags = np.where(invalid, _INVALID, flags)
+    return oc, hc, pc, flags, invalid
 
 
 _SCALARS = (float, int, np.float64, np.float32, np.int64, np.int32)
