@@ -217,3 +217,75 @@ def test_cli_refuses_to_overwrite_and_overwrites_when_asked(tmp_path, venv_bin, 
     assert done.returncode == 0, done.stderr
     assert 'messages/s' in done.stdout and (out / 'metadata.yaml').is_file()
     assert os.path.exists(out / 'keep.txt')
+
+
+def test_joint_state_decoder_matches_rclpy_serialization():
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from tire_shell_ros.bag.cdr import decode_joint_velocity
+    from tire_shell_ros.bag.errors import BagFormatError
+    msgs = [
+        JointState(name=['steer', 'fl_wheel_joint'], position=[0.1, 2.0],
+                   velocity=[0.5, 42.25], effort=[1.0]),
+        JointState(name=['fl_wheel_joint'], velocity=[]),          # no velocity for it
+        JointState(name=['fr_wheel_joint'], velocity=[7.0]),       # not this wheel's joint
+        JointState(name=[], velocity=[]),
+    ]
+    msgs[0].header.stamp.sec, msgs[0].header.stamp.nanosec = 12, 345
+    msgs[0].header.frame_id = 'base_link_with_a_long_frame'
+    datas = [serialize_message(m) for m in msgs]
+    stamps, velocity, found = decode_joint_velocity(datas, 'fl_wheel_joint')
+    assert stamps.tolist() == [12_000_000_345, 0, 0, 0]
+    assert found.tolist() == [True, False, False, False]
+    assert velocity[0] == 42.25 and np.all(np.isnan(velocity[1:]))
+    for cut in (3, 9, len(datas[0]) - 20):
+        with pytest.raises(BagFormatError, match='message 1 is not a sensor_msgs/JointState'):
+            decode_joint_velocity([datas[1], datas[0][:cut]], 'fl_wheel_joint')
+
+
+def test_joint_state_bag_is_processed_like_the_node(tmp_path, table):
+    """A bag recorded in joint_state mode: wheel speed from the joint, stamps carried."""
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    JointState = typestore.types['sensor_msgs/msg/JointState']
+    Header = typestore.types['std_msgs/msg/Header']
+    Time = typestore.types['builtin_interfaces/msg/Time']
+    Float64 = typestore.types['std_msgs/msg/Float64']
+    n = 40
+    times = 2_000_000_000 + np.arange(n) * 10_000_000
+    speeds = np.linspace(5.0, 90.0, n)
+    stamps = times - 3_000_000                     # the sim's stamps, 3 ms before logging
+    stamps[5] = 0                                  # unset stamp: the log time is used
+    with RosbagsWriter(tmp_path / 'in', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        joints = writer.add_connection('/fl/joint_states', JointState.__msgtype__,
+                                       typestore=typestore)
+        defl = writer.add_connection('/fl/deflection', Float64.__msgtype__, typestore=typestore)
+        writer.write(defl, int(times[0]) - 1000, typestore.serialize_cdr(
+            Float64(data=0.021), Float64.__msgtype__))
+        for k, (t, w, s) in enumerate(zip(times, speeds, stamps)):
+            names = ['rr_wheel_joint', 'fl_wheel_joint'] if k != 7 else ['rr_wheel_joint']
+            msg = JointState(
+                header=Header(stamp=Time(sec=int(s) // 10**9, nanosec=int(s) % 10**9),
+                              frame_id=''),
+                name=names, position=np.zeros(len(names)),
+                velocity=np.array([-1.0, w][:len(names)]), effort=np.zeros(0))
+            writer.write(joints, int(t), typestore.serialize_cdr(msg, JointState.__msgtype__))
+    summary = process_bag(tmp_path / 'in', tmp_path / 'out', table)
+    assert summary['wheels'] == ['/fl']
+    assert summary['skipped']['/fl'] == {'no_deflection_yet': 0, 'stale_deflection': 0,
+                                         'invalid_input': 0, 'no_solution': 0,
+                                         'joint_missing': 1}
+    from tire_shell_ros.bag import BagReader
+    with BagReader(tmp_path / 'out') as reader:
+        assert reader.topics['/fl/joint_states'].msg_type == 'sensor_msgs/msg/JointState'
+        log_times, wrenches = reader.read_topic('/fl/tire_wrench')
+        _t, states = reader.read_topic('/fl/tire_state')
+    kept = np.arange(n) != 7
+    np.testing.assert_array_equal(np.asarray(log_times), times[kept])
+    header, force, _torque = decode_wrench_stamped(wrenches)
+    expected_stamps = np.where(stamps == 0, times, stamps)[kept]
+    np.testing.assert_array_equal(header, expected_stamps)
+    expected = table.lookup(speeds[kept], np.full(kept.sum(), 0.021))
+    np.testing.assert_allclose(force[:, 2], expected['load_N'], rtol=1e-12)
+    labels, state = decode_multiarray(states)
+    np.testing.assert_allclose(state[:, labels.index('omega_rad_s')], speeds[kept])

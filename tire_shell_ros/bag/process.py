@@ -2,8 +2,11 @@
 Offline processing: the node's outputs computed from a recorded bag, without DDS.
 
 Every ``<ns>/wheel_speed`` topic (std_msgs/Float64, rad/s) with a sibling ``<ns>/deflection``
-(std_msgs/Float64, m) is one wheel; an optional ``<ns>/inflation_pressure`` (Pa) overrides the
-default pressure from its first message on. Each wheel is processed in one vectorized pass: the
+(std_msgs/Float64, m) is one wheel; so is a ``<ns>/joint_states`` topic (sensor_msgs/JointState,
+what a node in ``wheel_speed_source: joint_state`` mode records) with a deflection beside it:
+the velocity of the wheel joint (``ProcessOptions.wheel_joint``) is the wheel speed. An
+optional ``<ns>/inflation_pressure`` (Pa) overrides the default pressure from its first
+message on. Each wheel is processed in one vectorized pass: the
 inputs in effect at every wheel-speed message (the node's ``on_input`` mode), one table lookup
 for all of them, one template-based CDR encoding per output topic, one batch write.
 
@@ -11,7 +14,10 @@ The rules are the node's (``tire_shell_ros.node``, the README), so the values eq
 replay through it:
 
 - an output per wheel-speed message, stamped (header and log time) with that message's log time
-  (a replay's ``/clock`` gives the node that time, to the clock's publishing period);
+  (a replay's ``/clock`` gives the node that time, to the clock's publishing period); from a
+  JointState, the header stamp is its stamp (log time where the stamp is zero) and the log
+  time is the JointState's log time;
+- no output for a JointState without a velocity for the wheel joint;
 - no output before the first deflection, for a non-finite wheel speed or deflection, a negative
   deflection, a deflection older than ``stale_timeout`` (measured from the wheel-speed message),
   a non-finite or non-positive pressure from the topic, or a point without a finite solution
@@ -28,7 +34,7 @@ import time
 
 import numpy as np
 
-from tire_shell_ros.bag.cdr import decode_float64
+from tire_shell_ros.bag.cdr import decode_float64, decode_joint_velocity
 from tire_shell_ros.bag.errors import BagError
 from tire_shell_ros.bag.reader import BagReader
 from tire_shell_ros.bag.tire_messages import (
@@ -41,10 +47,13 @@ from tire_shell_ros.model.flags import Flag, flag_names
 from tire_shell_ros.outputs import PATCH_FIELDS, REQUIRED_FINITE, STATE_FIELDS
 
 FLOAT64 = 'std_msgs/msg/Float64'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
 WRENCH = 'geometry_msgs/msg/WrenchStamped'
 MULTIARRAY = 'std_msgs/msg/Float64MultiArray'
 DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
 INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
+# The node's default joint_state_topic, relative to its namespace.
+JOINT_STATES = 'joint_states'
 SECOND_NS = 1_000_000_000
 
 # Flags that make a diagnostic WARN / ERROR rather than OK.
@@ -65,22 +74,42 @@ class ProcessOptions:
     # zstd level 1: offline output is written once and fast; level 3 saves ~10 % more space.
     compression_level: int = 1
     diagnostics: bool = True
+    # Joint whose velocity is the wheel speed in a JointState bag; {wheel} is the namespace's
+    # last part (config/params.yaml names them fl_wheel_joint, fr_wheel_joint, ...).
+    wheel_joint: str = '{wheel}_wheel_joint'
+
+    def joint_for(self, ns):
+        """Return the wheel joint's name for namespace ``ns``."""
+        return self.wheel_joint.replace('{wheel}', ns.rpartition('/')[2])
 
 
 def wheel_namespaces(topics, wanted=None):
-    """Namespaces with both ``<ns>/wheel_speed`` and ``<ns>/deflection`` as Float64 topics."""
+    """Namespaces with ``<ns>/deflection`` and a wheel speed (``wheel_speed`` or JointState)."""
     names = {}
     for topic, info in topics.items():
         ns, _, leaf = topic.rpartition('/')
-        if leaf in INPUT_NAMES and info.msg_type == FLOAT64:
+        if ((leaf in INPUT_NAMES and info.msg_type == FLOAT64)
+                or (leaf == JOINT_STATES and info.msg_type == JOINT_STATE)):
             if info.serialization_format != 'cdr':
                 raise BagError(f'{topic}: serialization {info.serialization_format} is not '
                                'cdr; tire-shell process reads CDR bags (as rosbag2 writes)')
             names.setdefault(ns, set()).add(leaf)
-    found = sorted(ns for ns, leaves in names.items() if {'wheel_speed', 'deflection'} <= leaves)
+    found = sorted(ns for ns, leaves in names.items()
+                   if 'deflection' in leaves and leaves & {'wheel_speed', JOINT_STATES})
     if wanted:
         wanted = {'/' + w.strip('/') if w.strip('/') else '' for w in wanted}
-        found = [ns for ns in found if ns in wanted or ns + '/wheel_speed' in wanted]
+        found = [ns for ns in found if ns in wanted or ns + '/wheel_speed' in wanted
+                 or f'{ns}/{JOINT_STATES}' in wanted]
+    return found
+
+
+def input_topics(topics, ns):
+    """``{leaf: topic}`` of one wheel's inputs; a Float64 wheel_speed wins over joint_states."""
+    found = {leaf: f'{ns}/{leaf}' for leaf in INPUT_NAMES if f'{ns}/{leaf}' in topics
+             and topics[f'{ns}/{leaf}'].msg_type == FLOAT64}
+    joints = f'{ns}/{JOINT_STATES}'
+    if 'wheel_speed' not in found and joints in topics:
+        found['wheel_speed'] = joints
     return found
 
 
@@ -89,7 +118,7 @@ def _latest(times_ns, event_ns):
     return np.searchsorted(times_ns, event_ns, side='right') - 1
 
 
-def wheel_outputs(table, speed, deflection, pressure, options):
+def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
     """
     Compute one wheel's outputs from its input series, by the node's rules (module docstring).
 
@@ -103,11 +132,15 @@ def wheel_outputs(table, speed, deflection, pressure, options):
         Same for inflation pressure [Pa], or None.
     options : ProcessOptions
         The node's settings (pressure default, staleness).
+    joint : tuple of (int64 array, bool array), optional
+        For wheel speeds from JointState messages: their header stamps [ns] (0: not set) and
+        whether each had a velocity for the wheel joint (no output where not).
 
     Returns
     -------
     dict
-        ``stamps_ns`` of the published outputs and ``fields`` {name: array};
+        ``stamps_ns`` (log times) and ``header_stamps_ns`` of the published outputs and
+        ``fields`` {name: array};
         ``skipped_stamps_ns`` of the wheel-speed messages that gave no output and ``skipped``,
         their counts per reason.
 
@@ -139,20 +172,29 @@ def wheel_outputs(table, speed, deflection, pressure, options):
     solved = np.ones(t_speed.shape, dtype=bool)
     for name in REQUIRED_FINITE:
         solved &= np.isfinite(np.asarray(result[name], dtype=float))
-    publish = has_defl & ~defl_stale & ~bad_input & solved
+    header_ns = t_speed
+    has_joint = np.ones(t_speed.shape, dtype=bool)
+    if joint is not None:
+        stamps_ns, has_joint = joint
+        header_ns = np.where(stamps_ns != 0, stamps_ns, t_speed)
+    usable = has_joint & has_defl
+    publish = usable & ~defl_stale & ~bad_input & solved
     fields = {name: np.asarray(result[name], dtype=float)[publish] for name in result}
     fields['flags'] = flags[publish]
+    skipped = {
+        'no_deflection_yet': int(np.count_nonzero(has_joint & ~has_defl)),
+        'stale_deflection': int(np.count_nonzero(usable & defl_stale)),
+        'invalid_input': int(np.count_nonzero(usable & ~defl_stale & bad_input)),
+        'no_solution': int(np.count_nonzero(usable & ~defl_stale & ~bad_input & ~solved)),
+    }
+    if joint is not None:
+        skipped['joint_missing'] = int(np.count_nonzero(~has_joint))
     return {
         'stamps_ns': t_speed[publish],
+        'header_stamps_ns': header_ns[publish],
         'fields': fields,
         'skipped_stamps_ns': t_speed[~publish],
-        'skipped': {
-            'no_deflection_yet': int(np.count_nonzero(~has_defl)),
-            'stale_deflection': int(np.count_nonzero(has_defl & defl_stale)),
-            'invalid_input': int(np.count_nonzero(has_defl & ~defl_stale & bad_input)),
-            'no_solution': int(np.count_nonzero(has_defl & ~defl_stale & ~bad_input
-                                                & ~solved)),
-        },
+        'skipped': skipped,
     }
 
 
@@ -250,12 +292,14 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
             raise BagError(f'{in_path}: {exc}') from None
         if not namespaces:
             have = ', '.join(sorted(reader.topics)) or 'none'
-            raise BagError(f'{in_path}: no wheel found: need <ns>/wheel_speed and '
+            raise BagError(f'{in_path}: no wheel found: need <ns>/wheel_speed (std_msgs/Float64) '
+                           f'or <ns>/{JOINT_STATES} (sensor_msgs/JointState) and '
                            f'<ns>/deflection (std_msgs/Float64); topics: {have}')
-        inputs = [f'{ns}/{leaf}' for ns in namespaces for leaf in INPUT_NAMES
-                  if f'{ns}/{leaf}' in reader.topics]
+        wheel_inputs = {ns: input_topics(reader.topics, ns) for ns in namespaces}
+        inputs = [topic for ns in namespaces for topic in wheel_inputs[ns].values()]
         raw = reader.read_topics(inputs)
         qos = {topic: reader.topics[topic].offered_qos_profiles for topic in inputs}
+        types = {topic: reader.topics[topic].msg_type for topic in inputs}
     finally:
         reader.close()
     count_in = sum(len(raw[t][1]) for t in inputs)
@@ -269,29 +313,33 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
                    custom_data={'tire_shell_ros.process': f'{in_path}',
                                 'tire': table.tire.name, 'loss_law': table.loss_law}) as writer:
         for topic in inputs:
-            writer.add_topic(topic, FLOAT64, qos=qos.get(topic) or None)
+            writer.add_topic(topic, types[topic], qos=qos.get(topic) or None)
             times, datas = raw[topic]
             writer.write_batch(topic, times, datas)
         if options.diagnostics:
             writer.add_topic('/diagnostics', DIAGNOSTICS)
         diagnostics = []
         for ns in namespaces:
-            series = {}
-            for leaf in INPUT_NAMES:
-                topic = f'{ns}/{leaf}'
-                if topic in raw:
-                    times, datas = raw[topic]
-                    order = np.argsort(times, kind='stable')
-                    series[leaf] = (np.asarray(times)[order],
-                                    decode_float64([datas[i] for i in order], where=topic))
+            series, joint = {}, None
+            for leaf, topic in wheel_inputs[ns].items():
+                times, datas = raw[topic]
+                order = np.argsort(times, kind='stable')
+                datas = [datas[i] for i in order]
+                if types[topic] == JOINT_STATE:
+                    stamps_ns, values, found = decode_joint_velocity(
+                        datas, options.joint_for(ns), where=topic)
+                    joint = (stamps_ns, found)
+                else:
+                    values = decode_float64(datas, where=topic)
+                series[leaf] = (np.asarray(times)[order], values)
             out = wheel_outputs(table, series['wheel_speed'], series['deflection'],
-                                series.get('inflation_pressure'), options)
+                                series.get('inflation_pressure'), options, joint=joint)
             stamps, fields = out['stamps_ns'], out['fields']
             frame_id = options.frame_id or f'{ns.strip("/").replace("/", "_")}_wheel'
             force, torque = wrench_values(fields)
             outputs = {
                 f'{ns}/tire_wrench': (WRENCH, encode_wrench_stamped(
-                    stamps, frame_id, force, torque, as_rows=True)),
+                    out['header_stamps_ns'], frame_id, force, torque, as_rows=True)),
                 f'{ns}/patch_edges': (MULTIARRAY, encode_multiarray(
                     PATCH_FIELDS, patch_rows(fields), as_rows=True)),
                 f'{ns}/tire_state': (MULTIARRAY, encode_multiarray(

@@ -19,7 +19,12 @@ def add_arguments(parser):
                         help='lookup table file (default: the cached default table of --tire)')
     parser.add_argument('--topics', nargs='+', metavar='NS',
                         help='wheel namespaces (or their wheel_speed topics) to process; '
-                             'default every <ns>/wheel_speed with a sibling <ns>/deflection')
+                             'default every <ns>/wheel_speed or <ns>/joint_states with a '
+                             'sibling <ns>/deflection')
+    parser.add_argument('--wheel-joint', default='{wheel}_wheel_joint', metavar='NAME',
+                        help='joint whose velocity is the wheel speed in <ns>/joint_states; '
+                             '{wheel} is the namespace (default %(default)s: fl_wheel_joint '
+                             'in /fl, as config/params.yaml)')
     parser.add_argument('--pressure', type=float, default=math.nan, metavar='PA',
                         help='inflation pressure where the bag has no <ns>/inflation_pressure '
                              "(default: the tire's)")
@@ -59,7 +64,7 @@ def run(args):
         raise CliError(str(exc))
     options = ProcessOptions(inflation_pressure=args.pressure, stale_timeout=args.stale_timeout,
                              frame_id=args.frame_id, compression=args.compression,
-                             diagnostics=not args.no_diagnostics)
+                             diagnostics=not args.no_diagnostics, wheel_joint=args.wheel_joint)
     try:
         summary = process_bag(args.bag, args.output, table, options, wheels=args.topics,
                               overwrite=args.overwrite,
