@@ -38,19 +38,15 @@ def awkward_inputs(table, n, seed):
 
 
 def test_clamp_loop_is_the_numpy_clamp(table):
+    from tire_shell_ros.table.lookup import _OUT, _REVERSED
     om, H, p = awkward_inputs(table, 50_000, seed=1)
     part = table.rolling
-    limits = (part.o_min, part.o_max, part.h_min, part.h_max, part.p_min, part.p_max)
-    expected = _clamp_numpy(om, H, p, *limits)
-    n = om.size
-    oc, hc, pc = np.empty(n), np.empty(n), np.empty(n)
-    flags = np.empty(n, dtype=np.int64)
-    invalid = np.empty(n, dtype=bool)
-    from tire_shell_ros.table.lookup import _INVALID, _OUT, _REVERSED
-    kernels.CLAMP_KERNEL(om, H, p, *limits, _REVERSED, _OUT, _INVALID, oc, hc, pc, flags,
-                         invalid)
-    for got, want in zip((oc, hc, pc, flags, invalid), expected):
-        np.testing.assert_array_equal(got, want)
+    expected = _clamp_numpy(om, H, p, part.o_min, part.o_max, part.h_min, part.h_max,
+                            part.p_min, part.p_max)
+    got = table._clamp_arrays(om, H, p)        # the compiled loop (numba is installed)
+    for g, want in zip(got[:5], expected):
+        np.testing.assert_array_equal(g, want)
+    flags, invalid = got[3], got[4]
     # Every kind of outcome occurred, so the comparison covered them.
     assert invalid.any() and (~invalid).any()
     assert np.any(flags & _OUT) and np.any(flags & _REVERSED)
