@@ -154,3 +154,43 @@ def test_structural_free_region_equivalent_damping_solves_eq64(side):
         y, b_f_sq, b_a_sq = free_wave.wave_numbers_squared(WA, KA, cwa)
         q_sq = y + (b_f_sq if side > 0 else b_a_sq)     # |q|², also on an overdamped side
         np.testing.assert_allclose(cwa * np.sqrt(q_sq), g * KA, rtol=1e-10)
+
+
+@pytest.mark.parametrize('tire', [BIAS, BELTED], ids=['bias', 'belted'])
+def test_virtual_onset_is_where_the_viscous_pressure_first_touches_zero(tire):
+    # Pθ = N - cos θ0·G(θ): at cos θ0 = N/G_min the peak of Pθ over θ > 0 is exactly 0, and
+    # the virtual onset lies below the onset (contact at H_c, where Pθ(0) = 0).
+    from tire_shell_ros.model.groups import dimensionless_groups
+    from tire_shell_ros.model.solve import contact_onset_cos_theta0, virtual_onset_cos_theta0
+    omega = np.linspace(0.0, 160.0, 9)[:, None]
+    p0 = np.array([1.0e5, 2.2e5, 3.5e5])[None, :]
+    g = dimensionless_groups(tire, omega, p0)
+    WA, PA, CWA = np.broadcast_arrays(g['WA'], g['PA'], g['CWA'])
+    c_v = virtual_onset_cos_theta0(tire, WA, PA, CWA)
+    c_on = contact_onset_cos_theta0(tire, WA, PA, CWA, 'viscous')
+    assert np.all(c_v >= c_on - 1e-15) and np.all(c_v[1:] > c_on[1:])
+    KA = np.full(WA.shape, tire.KA)
+    theta = np.linspace(0.0, 0.6, 6001)[:, None, None]
+    offset = contact_patch.static_offset(WA, KA, PA)
+    peak = contact_patch.side_pressure(theta, 1.0, c_v, WA, KA, offset, CWA, 'viscous').max(0)
+    assert np.all(peak <= 1e-12) and np.all(peak > -1e-5)   # the grid misses the top by ~h²·G
+    deeper = c_v * (1.0 - 1e-4)
+    peak = contact_patch.side_pressure(theta, 1.0, deeper, WA, KA, offset, CWA, 'viscous').max(0)
+    assert np.all(peak > 0.0)
+
+
+@pytest.mark.parametrize('tire', [BIAS, BELTED], ids=['bias', 'belted'])
+def test_structural_edges_pass_theta0_at_the_kink_deflection(tire):
+    # Where N > 8 + KA (contact at any deflection) both edges cross θ0 at one deflection H_k.
+    from tire_shell_ros.model.groups import dimensionless_groups
+    from tire_shell_ros.model.solve import structural_kink_cos_theta0
+    omega, p0 = np.array([100.0, 130.0, 160.0]), np.array([3.0e5, 2.0e5, 1.5e5])
+    g = dimensionless_groups(tire, omega, p0)
+    c_k = structural_kink_cos_theta0(g['WA'], tire.KA, g['PA'])
+    assert np.all(c_k < 1.0)
+    sol = solve(tire, omega, tire.outer_radius_m * (1.0 - c_k), p0, loss='structural')
+    np.testing.assert_allclose(sol.theta_fwd, sol.theta0, atol=1e-9)
+    np.testing.assert_allclose(sol.theta_aft, sol.theta0, atol=1e-9)
+    # At low speed (patch onset above H = 0) there is no crossing at any H >= 0.
+    g = dimensionless_groups(tire, 10.0, 2e5)
+    assert structural_kink_cos_theta0(g['WA'], tire.KA, g['PA']) > 1.0

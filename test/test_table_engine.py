@@ -36,7 +36,7 @@ def synthetic_part(n_o=41, n_p=6, n_c=40):
     lower = np.stack([0 * raw, on, on], axis=-1)
     upper = np.stack([np.maximum(on - 1e-12, 0.0), on, np.full_like(raw, H_MAX)], axis=-1)
     nodes, maps = (2, 2, n_c), ('linear', 'sqrt', 'sqrt')
-    H = node_deflections(boundaries[..., :3], lower, upper, nodes, maps)
+    H = node_deflections(boundaries, lower, upper, nodes, maps)
     f = field(o[..., None], H, p[..., None])
     # A second field that does not depend on H, like the free-wave d and b of the model.
     flat = np.broadcast_to(1.0 + 0.01 * o[..., None] + p[..., None] / 1e6, f.shape)

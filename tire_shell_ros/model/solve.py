@@ -103,6 +103,47 @@ def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
     return (1.0 + KA + WA * PA / (1.0 + KA) + extra) / (8.0 + KA + extra)
 
 
+def virtual_onset_cos_theta0(tire, WA, PA, CWA):
+    """
+    Cos θ0 at which Pθ first gets a positive value ahead of θ = 0 (viscous law).
+
+    With Eqs. 24-27 every z̄ term of Eq. 22 is cos θ0 times a function of θ, except the -1 of
+    Eq. 24, so Pθ(θ) = N - cos θ0·G(θ) with N = 1 + KA + WA·PA/(1 + KA) and G(θ) = N - Pθ(θ)
+    at cos θ0 = 1. G(0) = 8 + KA gives the onset (``contact_onset_cos_theta0``); the damping
+    term -CWA·z̄' tilts G so that its minimum G_min lies ahead of θ = 0, below G(0). Above the
+    onset the edges are the two roots of G(θ) = N/cos θ0 either side of that minimum, so they
+    grow like c1·sqrt(H - H_v) ± c2 with H_v where N/cos θ0 = G_min: returned as N/G_min
+    (<= the onset's cos θ0; > 1 means H_v < 0). The lookup table's sqrt coordinate starts at
+    H_v, which makes the edges near-linear in it right from the onset.
+    """
+    KA = np.broadcast_to(np.asarray(tire.KA, dtype=float), np.shape(WA))
+    N = 1.0 + KA + WA * PA / (1.0 + KA)
+    one = np.ones(np.broadcast(WA, PA, CWA).shape)
+    # max over θ of Pθ at cos θ0 = 1; G is unimodal over [0, 0.8] (its sec θ terms dominate).
+    peak = contact_patch.max_side_pressure(0.8 * one, 1.0, one, WA, KA,
+                                           contact_patch.static_offset(WA, KA, PA), CWA,
+                                           contact_patch.VISCOUS)
+    return N / (N - peak)
+
+
+def structural_kink_cos_theta0(WA, KA, PA):
+    """
+    Cos θ0 at which the structural law's patch edges pass θ = θ0 (both sides at once).
+
+    The loss pressure g·KA·|z̄| (Eq. 63) has a kink where z̄ = 0, at θ = θ0 (Eq. 24), so the
+    edges, and load and drag with them, bend where an edge crosses θ0. There z̄ = 0 and
+    cos θ0/cos θ = 1, so Eq. 22 with Eqs. 26-27 leaves, with S = sec² θ0,
+    Pθ(θ0) = WA·(1 + PA/(1 + KA)) - (24S² - 20S + 1) - (2 + WA)·(2S - 1), the same on both
+    sides: the edges sit at θ0 where 24S² + (2WA - 16)·S - (1 + WA + WA·(1 + PA/(1 + KA))) = 0.
+    Returns 1/sqrt(S) of its positive root; > 1 (no crossing at any H >= 0) exactly where the
+    forward onset is at H > 0 (N < 8 + KA, see ``virtual_onset_cos_theta0``).
+    """
+    offset = contact_patch.static_offset(WA, KA, PA)
+    b = 2.0 * WA - 16.0
+    S = (-b + np.sqrt(b * b + 96.0 * (1.0 + WA + offset))) / 48.0
+    return 1.0 / np.sqrt(S)
+
+
 def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
     """Return the smallest deflection H [m] with a patch at (Ω, p0); 0: any deflection has one."""
     groups = dimensionless_groups(tire, np.abs(omega_rad_s), pressure_Pa)

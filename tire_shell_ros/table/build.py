@@ -23,13 +23,14 @@ from tire_shell_ros.model import Flag, solve, STRUCTURAL, VISCOUS
 from tire_shell_ros.table.grid import (
     fill_empty_no_contact,
     GridPart,
+    move_end_rows,
     node_deflections,
     uniform_axis,
 )
 from tire_shell_ros.table.lookup import PRESSURE_SCALED, STORED_FIELDS, TableError, TireTable
 
 FORMAT_NAME = 'tire_shell_ros.lookup_table'
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 KMH = 1.0 / 3.6
 # How far (× a0) on its own side of an onset a segment's end node is evaluated.
 ONSET_GUARD = 1e-10
@@ -131,8 +132,23 @@ def _bisect(predicate, lo, hi, steps):
     return lo, hi
 
 
+def _origin_raw(tire, omega, pressure):
+    """Viscous law: the virtual onset H_v [m] below H_c, origin of the patch's sqrt coordinate."""
+    from tire_shell_ros.model.groups import dimensionless_groups
+    from tire_shell_ros.model.solve import virtual_onset_cos_theta0
+    groups = dimensionless_groups(tire, omega, pressure)
+    c_v = virtual_onset_cos_theta0(tire, groups['WA'], groups['PA'], groups['CWA'])
+    return tire.outer_radius_m * (1.0 - c_v)
+
+
 def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
-    """Segment limits at every (Ω, p0) node: boundaries (.., 4), lower and upper (.., 3)."""
+    """
+    Segment limits at every (Ω, p0) node: boundaries (.., K + 1), lower and upper (.., K).
+
+    Viscous (K = 3): [0, H_c, H_v, H_max]; the middle segment is empty (both sides start
+    at H_c) and only carries H_v < H_c, the origin of the two-sided segment's sqrt coordinate.
+    Structural (K = 3): [0, H_c, H_a, H_max] with H_a the aft onset (not below H_c).
+    """
     a0 = tire.outer_radius_m
     guard = ONSET_GUARD * a0
     raw = _onset_raw(tire, omega, pressure, loss)
@@ -153,7 +169,15 @@ def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
         below = np.where(wrong, b_lo, below)
         above = np.where(wrong, b_hi, above)
         raw = np.where(wrong, b_hi, raw)
-    # Aft onset: the first H where the aft edge is > 0 (viscous: at H_c already).
+    full_max = np.full(raw.shape, h_max)
+    zero = np.zeros(raw.shape)
+    if loss == VISCOUS:
+        origin = np.minimum(_origin_raw(tire, omega, pressure), raw)
+        boundaries = np.stack([zero, raw, origin, full_max], axis=-1)
+        lower = np.stack([zero, above, above], axis=-1)
+        upper = np.stack([below, above, full_max], axis=-1)
+        return boundaries, lower, upper
+    # Aft onset: the first H where the aft edge is > 0.
     aft_raw = np.maximum(_onset_raw(tire, omega, pressure, loss, side=-1), raw)
     aft_on = np.clip(aft_raw, 0.0, h_max)
     aft_above = np.minimum(np.maximum(np.where(aft_raw > raw, aft_on + guard, above), above),
@@ -173,24 +197,38 @@ def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
         aft_raw = np.where(wrong, fixed, aft_raw)
         aft_above = np.where(wrong, fixed, aft_above)
         aft_below = np.where(wrong, np.where(top_open, b_lo, h_max), aft_below)
-    full_max = np.full(raw.shape, h_max)
-    boundaries = np.stack([np.zeros(raw.shape), raw, aft_raw, full_max], axis=-1)
-    lower = np.stack([np.zeros(raw.shape), above, aft_above], axis=-1)
+    boundaries = np.stack([zero, raw, aft_raw, full_max], axis=-1)
+    lower = np.stack([zero, above, aft_above], axis=-1)
     upper = np.stack([below, aft_below, full_max], axis=-1)
     return boundaries, lower, upper
 
 
-def _build_part(tire, loss, omega_nodes, omega_eval, pressure_nodes, spec, h_max, solve_fn,
-                n_side):
+def segment_layout(loss_law, spec):
+    """Names, nodes and coordinate maps of the deflection segments, and the boundary names."""
+    if loss_law == STRUCTURAL:
+        names = ('no_contact', 'forward_side_only', 'contact')
+        nodes = (2, spec.n_side, spec.n_contact)
+        maps = ('linear', spec.onset_map, spec.onset_map)
+        bounds = ('zero', 'contact_onset', 'aft_onset', 'max')
+    else:
+        names = ('no_contact', 'origin', 'contact')
+        nodes = (2, 2, spec.n_contact)
+        maps = ('linear', 'linear', spec.onset_map)
+        bounds = ('zero', 'contact_onset', 'virtual_onset', 'max')
+    return names, nodes, maps, bounds
+
+
+def _build_part(tire, loss, omega_nodes, omega_eval, pressure_nodes, spec, h_max, solve_fn):
     o = omega_eval[:, None]
     p = pressure_nodes[None, :]
     o, p = np.broadcast_arrays(o, p)
     boundaries, lower, upper = _onsets(tire, o, p, loss, h_max, solve_fn)
-    nodes = (2, n_side, spec.n_contact)
-    maps = ('linear', spec.onset_map, spec.onset_map)
-    H = node_deflections(boundaries[..., :3], lower, upper, nodes, maps)
+    _names, nodes, maps, _bounds = segment_layout(loss, spec)
+    H, t_nominal, t_evaluated = node_deflections(boundaries, lower, upper, nodes, maps,
+                                                 return_coordinates=True)
     sol = solve_fn(tire, o[..., None], H, p[..., None], loss=loss)
     values = np.stack([np.asarray(getattr(sol, f), dtype=float) for f in STORED_FIELDS], axis=-1)
+    move_end_rows(values, t_nominal, t_evaluated, nodes)
     scaled = [STORED_FIELDS.index(f) for f in PRESSURE_SCALED]
     values[..., scaled] /= p[..., None, None]
     flags = np.asarray(sol.flags, dtype=np.int64)
@@ -229,19 +267,18 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
     omega_nodes = uniform_axis(0.0, spec.speed_max_mps / a0, spec.n_omega)
     pressure_nodes = uniform_axis(spec.pressure_min_Pa, spec.pressure_max_Pa, spec.n_pressure)
     structural = loss_law == STRUCTURAL
-    n_side = spec.n_side if structural else 2
     omega_eval = omega_nodes.copy()
     if structural:
         omega_eval[0] = REST_LIMIT_OMEGA
     say(f'solving {spec.n_omega} x {spec.n_pressure} (Ω, p0) nodes for the contact onsets')
     rolling, count = _build_part(tire, loss_law, omega_nodes, omega_eval, pressure_nodes, spec,
-                                 h_max, solve_fn, n_side)
+                                 h_max, solve_fn)
     say(f'solved {count} grid nodes ({time.perf_counter() - start:.2f} s)')
     parts = {'rolling': rolling}
     if structural:
         rest_nodes = np.zeros(2)
         parts['rest'], rest_count = _build_part(tire, loss_law, rest_nodes, rest_nodes,
-                                                pressure_nodes, spec, h_max, solve_fn, n_side)
+                                                pressure_nodes, spec, h_max, solve_fn)
         count += rest_count
         say(f'solved {rest_count} nodes at rest (Ω = 0 exactly)')
     elapsed = time.perf_counter() - start
@@ -253,6 +290,7 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
     """Return the self-describing JSON header (the checksum is added when saving)."""
     from tire_shell_ros.model import FIELD_UNITS
     rolling = parts['rolling']
+    names, _nodes, _maps, bounds = segment_layout(loss_law, spec)
     return {
         'format': FORMAT_NAME,
         'format_version': FORMAT_VERSION,
@@ -274,9 +312,8 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
                 'unit': 'm', 'min': rolling.h_min, 'max': rolling.h_max,
                 'segments': [
                     {'name': name, 'map': m, 'nodes': n}
-                    for name, m, n in zip(('no_contact', 'forward_side_only', 'contact'),
-                                          rolling.segment_maps, rolling.segment_nodes)],
-                'boundaries': ['zero', 'contact_onset', 'aft_onset', 'max'],
+                    for name, m, n in zip(names, rolling.segment_maps, rolling.segment_nodes)],
+                'boundaries': list(bounds),
             },
         },
         'parts': sorted(parts),

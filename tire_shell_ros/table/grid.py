@@ -39,37 +39,76 @@ def uniform_axis(start, stop, count):
     return np.linspace(float(start), float(stop), int(count))
 
 
-def node_deflections(anchor, lower, upper, segment_nodes, segment_maps):
+def node_deflections(boundaries, lower, upper, segment_nodes, segment_maps, *,
+                     return_coordinates=False):
     """
     Deflections [m] of every node row, shape (n_omega, n_p, rows).
 
     Parameters
     ----------
-    anchor : ndarray, shape (n_omega, n_p, K)
-        Each segment's unclamped lower boundary [m] (the onset may be below H = 0: contact at
-        any deflection): the origin of its ``sqrt`` coordinate.
+    boundaries : ndarray, shape (n_omega, n_p, K + 1)
+        The segment boundaries as ``GridPart`` stores them: unclamped (an onset may be below
+        H = 0: contact at any deflection), the first the lowest deflection and the last the
+        highest. A ``sqrt`` segment's coordinate starts at its unclamped lower boundary.
     lower, upper : ndarray, shape (n_omega, n_p, K)
-        Deflection of each segment's first and last node [m] (the contact side and the
-        no-contact side of an onset, a bisection tolerance apart, at a shared boundary).
+        Deflection at which each segment's first and last node is evaluated [m] (the contact
+        side and the no-contact side of an onset, a bisection tolerance apart).
     segment_nodes : sequence of int
         Nodes per segment (>= 2).
     segment_maps : sequence of str
         ``'linear'`` or ``'sqrt'`` per segment.
+    return_coordinates : bool
+        Also return each row's nominal segment coordinate t (the one ``GridPart`` assigns to
+        it) and the t of the deflection actually evaluated, which differ at a guarded end.
 
     """
-    columns = []
+    h_lo, h_hi = float(boundaries[0, 0, 0]), float(boundaries[0, 0, -1])
+    ordered = np.maximum.accumulate(np.clip(boundaries, h_lo, h_hi), axis=-1)
+    columns, nominal, evaluated = [], [], []
     for k, (count, kind) in enumerate(zip(segment_nodes, segment_maps)):
-        lo, hi = lower[..., k:k + 1], upper[..., k:k + 1]
         tau = np.linspace(0.0, 1.0, int(count))
+        lo, hi = lower[..., k:k + 1], upper[..., k:k + 1]
         power = SEGMENT_MAPS[kind]
         if power == 1:
-            columns.append(lo + (hi - lo) * tau)
+            H = lo + (hi - lo) * tau
+            columns.append(H)
+            nominal.append(np.broadcast_to(tau, H.shape))
+            evaluated.append(np.broadcast_to(tau, H.shape))
             continue
-        origin = np.minimum(anchor[..., k:k + 1], lo)
-        t0, span = _root_start(origin, lo, hi, power)
+        b_lo, b_hi = ordered[..., k:k + 1], ordered[..., k + 1:k + 2]
+        origin = np.minimum(boundaries[..., k:k + 1], b_lo)
+        t0, span = _root_start(origin, b_lo, b_hi, power)
+        t0 = np.minimum(t0, 1.0)
         t = t0 + (1.0 - t0) * tau
-        columns.append(np.clip(origin + span * t**power, lo, hi))
-    return np.concatenate(columns, axis=-1)
+        H = np.clip(origin + span * t**power, lo, hi)
+        columns.append(H)
+        nominal.append(t)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t_eval = np.where(span > 0.0, (np.maximum(H - origin, 0.0) / span)**(1.0 / power),
+                              t)
+        evaluated.append(t_eval)
+    H = np.concatenate(columns, axis=-1)
+    if not return_coordinates:
+        return H
+    return H, np.concatenate(nominal, axis=-1), np.concatenate(evaluated, axis=-1)
+
+
+def move_end_rows(values, nominal, evaluated, segment_nodes):
+    """
+    Shift each segment's end rows from the t evaluated to the t ``GridPart`` assigns them.
+
+    An end node is evaluated a guard (~1e-10·a0) inside its segment, which in a sqrt coordinate
+    is a t offset of ~sqrt(guard/span), not negligible where a field grows like t from 0:
+    extrapolate linearly in t from the row and its neighbour (in place, values (.., rows, F)).
+    """
+    start = 0
+    for count in segment_nodes:
+        for end, other in ((start, start + 1), (start + count - 1, start + count - 2)):
+            t_e, t_n, t_o = evaluated[..., end], nominal[..., end], evaluated[..., other]
+            with np.errstate(divide='ignore', invalid='ignore'):
+                w = np.where((t_e != t_n) & (t_o != t_e), (t_n - t_e) / (t_o - t_e), 0.0)
+            values[..., end, :] += w[..., None] * (values[..., other, :] - values[..., end, :])
+        start += count
 
 
 def _root_start(origin, lo, hi, power):
