@@ -194,3 +194,39 @@ def test_structural_edges_pass_theta0_at_the_kink_deflection(tire):
     # At low speed (patch onset above H = 0) there is no crossing at any H >= 0.
     g = dimensionless_groups(tire, 10.0, 2e5)
     assert structural_kink_cos_theta0(g['WA'], tire.KA, g['PA']) > 1.0
+
+
+def test_below_flat_changes_nothing_at_h_above_zero_and_continues_below():
+    rng = np.random.default_rng(4)
+    omega, H, p = rng.uniform(0, 160, 300), rng.uniform(0, 0.04, 300), rng.uniform(1e5, 3.5e5, 300)
+    for loss in ('viscous', 'structural'):
+        a = solve(BIAS, omega, H, p, loss=loss).as_dict()
+        b = solve(BIAS, omega, H, p, loss=loss, below_flat=True).as_dict()
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    # At 160 rad/s the patch exists at H < 0: the fields continue smoothly through H = 0.
+    H = np.array([-2e-4, -1e-4, 0.0, 1e-4, 2e-4])
+    assert np.all(solve(BIAS, 160.0, H[:2], 2e5).flags & Flag.INPUT_INVALID)
+    sol = solve(BIAS, 160.0, H, 2e5, below_flat=True)
+    assert not np.any(sol.flags & (Flag.INPUT_INVALID | Flag.NO_CONTACT))
+    assert np.all(np.isnan(sol.theta0[:2])) and np.all(np.isfinite(sol.load_N))
+    second = np.diff(sol.load_N, 2)     # the same curvature either side of H = 0: no kink
+    np.testing.assert_allclose(second, second[1], rtol=0.02)
+
+
+@pytest.mark.parametrize('tire', [BIAS, BELTED], ids=['bias', 'belted'])
+def test_structural_edges_are_the_inner_branch_above_the_kink_and_outer_below(tire):
+    from tire_shell_ros.model.contact_patch import STRUCTURAL_INNER, STRUCTURAL_OUTER
+    from tire_shell_ros.model.groups import dimensionless_groups
+    from tire_shell_ros.model.solve import structural_kink_cos_theta0
+    rng = np.random.default_rng(8)
+    omega, H, p = rng.uniform(1, 160, 400), rng.uniform(0, 0.04, 400), rng.uniform(1e5, 3.5e5, 400)
+    g = dimensionless_groups(tire, omega, p)
+    outer = H < tire.outer_radius_m * (1.0 - structural_kink_cos_theta0(g['WA'], tire.KA, g['PA']))
+    assert 0 < outer.sum() < outer.size
+    true = solve(tire, omega, H, p, loss='structural')
+    inner_s = solve(tire, omega, H, p, loss=STRUCTURAL_INNER)
+    outer_s = solve(tire, omega, H, p, loss=STRUCTURAL_OUTER)
+    for edge in ('theta_fwd', 'theta_aft'):
+        pick = np.where(outer, getattr(outer_s, edge), getattr(inner_s, edge))
+        np.testing.assert_allclose(pick, getattr(true, edge), atol=1e-10)

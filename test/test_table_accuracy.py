@@ -6,6 +6,8 @@ Goal (issue 4): load within 0.5 %, drag within 0.5 % or 0.5 N (the larger), max 
 table, for the measured margins over 10^6 points).
 """
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -17,15 +19,15 @@ POINTS = 20000
 TIRES = ['bias_ply_7.50x14', 'belted_7.50x14']
 
 
-def errors(table, tire, loss, seed, points=POINTS):
-    """Each field's error as a multiple of its bound (<= 1 meets the goal)."""
-    rng = np.random.default_rng(seed)
-    omega = rng.uniform(*table.omega_range, points)
-    H = rng.uniform(*table.deflection_range, points)
-    p = rng.uniform(*table.pressure_range, points)
-    ref = solve(tire, omega, H, p, loss=loss).as_dict()
-    got = table.lookup(omega, H, p)
+@functools.lru_cache(maxsize=None)
+def default_grid(tire_name, loss):
+    """Build the default grid of a tire and loss law once per test run."""
+    tire = load_tire(tire_name)
+    return tire, build_table(tire, loss)
 
+
+def scaled_errors(ref, got):
+    """Each field's error as a multiple of its bound (<= 1 meets the goal)."""
     def relative(field):
         scale = np.maximum(5e-3 * np.abs(ref[field]), 1e-300)
         return np.where(ref[field] == 0.0, np.abs(got[field]) / 1e-300,
@@ -34,8 +36,19 @@ def errors(table, tire, loss, seed, points=POINTS):
     drag = np.abs(got['drag_N'] - ref['drag_N']) / np.maximum(5e-3 * np.abs(ref['drag_N']), 0.5)
     edge = np.maximum(np.abs(got['theta_fwd'] - ref['theta_fwd']),
                       np.abs(got['theta_aft'] - ref['theta_aft'])) / 1e-3
-    return {'load': relative('load_N'), 'drag': drag, 'pmax': relative('max_pressure_Pa'),
-            'edge': edge, 'ref': ref, 'got': got}
+    return relative('load_N'), drag, relative('max_pressure_Pa'), edge
+
+
+def errors(table, tire, loss, seed, points=POINTS):
+    """Errors / bounds at uniform random points of the whole grid, with ref and got."""
+    rng = np.random.default_rng(seed)
+    omega = rng.uniform(*table.omega_range, points)
+    H = rng.uniform(*table.deflection_range, points)
+    p = rng.uniform(*table.pressure_range, points)
+    ref = solve(tire, omega, H, p, loss=loss).as_dict()
+    got = table.lookup(omega, H, p)
+    load, drag, pmax, edge = scaled_errors(ref, got)
+    return {'load': load, 'drag': drag, 'pmax': pmax, 'edge': edge, 'ref': ref, 'got': got}
 
 
 def assert_goal(e):
@@ -56,57 +69,61 @@ def assert_contact_and_flags(e):
     assert np.all(missing == 0)
 
 
+def features(table, tire, loss, omega, p):
+    """Deflections [m] where fields bend fastest: onsets (and the structural law's kink)."""
+    from tire_shell_ros.model.groups import dimensionless_groups
+    from tire_shell_ros.model.solve import structural_kink_cos_theta0
+    from tire_shell_ros.table.build import _onset_raw
+    out = [np.maximum(table.onset_deflection(omega, p), 0.0)]
+    if loss == 'structural':
+        out.append(_onset_raw(tire, omega, p, loss, side=-1))
+        g = dimensionless_groups(tire, omega, p)
+        out.append(tire.outer_radius_m * (1.0 - structural_kink_cos_theta0(
+            g['WA'], tire.KA, g['PA'])))
+    return out
+
+
+@pytest.mark.parametrize('loss', ['viscous', 'structural'])
 @pytest.mark.parametrize('tire_name', TIRES)
-def test_default_grid_meets_the_accuracy_goal(tire_name):
-    tire = load_tire(tire_name)
-    table = build_table(tire, 'viscous')
-    e = errors(table, tire, 'viscous', seed=11)
+def test_default_grid_meets_the_accuracy_goal(tire_name, loss):
+    tire, table = default_grid(tire_name, loss)
+    e = errors(table, tire, loss, seed=11)
     assert_goal(e)
     assert_contact_and_flags(e)
 
 
+@pytest.mark.parametrize('loss', ['viscous', 'structural'])
 @pytest.mark.parametrize('tire_name', TIRES)
-def test_default_grid_meets_the_goal_just_above_the_onset(tire_name):
-    # Where the edges bend fastest: within 0.5 mm above H_c (and H_c < 0 at speed: from H = 0).
-    tire = load_tire(tire_name)
-    table = build_table(tire, 'viscous')
+def test_default_grid_meets_the_goal_next_to_onsets_and_kink(tire_name, loss):
+    # Random points crowded into the 0.5 mm above (and for the kink, either side of) each
+    # deflection where a field bends: the onset(s), the structural law's θ0 crossing.
+    tire, table = default_grid(tire_name, loss)
     rng = np.random.default_rng(13)
-    omega = rng.uniform(*table.omega_range, POINTS)
-    p = rng.uniform(*table.pressure_range, POINTS)
-    onset = np.maximum(table.onset_deflection(omega, p), 0.0)
-    H = onset + rng.uniform(0.0, 5e-4, POINTS) ** 2 / 5e-4
-    ref = solve(tire, omega, H, p).as_dict()
-    got = table.lookup(omega, H, p)
-    load = np.abs(got['load_N'] - ref['load_N']) / (5e-3 * ref['load_N'])
-    drag = np.abs(got['drag_N'] - ref['drag_N']) / np.maximum(5e-3 * np.abs(ref['drag_N']), 0.5)
-    edge = np.maximum(np.abs(got['theta_fwd'] - ref['theta_fwd']),
-                      np.abs(got['theta_aft'] - ref['theta_aft'])) / 1e-3
-    assert np.all(ref['load_N'] > 0.0)
-    assert load.max() <= 1.0 and drag.max() <= 1.0 and edge.max() <= 1.0
+    n = POINTS // 2
+    omega = rng.uniform(*table.omega_range, n)
+    p = rng.uniform(*table.pressure_range, n)
+    for k, base in enumerate(features(table, tire, loss, omega, p)):
+        step = rng.uniform(0.0, 5e-4, n) ** 2 / 5e-4
+        sign = rng.choice([-1.0, 1.0], n) if k == 2 else 1.0
+        H = np.clip(base + sign * step, *table.deflection_range)
+        ref = solve(tire, omega, H, p, loss=loss).as_dict()
+        got = table.lookup(omega, H, p)
+        e = {'ref': ref, 'got': got, **dict(zip(('load', 'drag', 'pmax', 'edge'),
+                                                scaled_errors(ref, got)))}
+        assert_goal(e)
+        assert_contact_and_flags(e)
 
 
-def test_structural_law_table_matches_the_solve():
-    tire = load_tire('bias_ply_7.50x14')
-    table = build_table(tire, 'structural')
-    e = errors(table, tire, 'structural', seed=12, points=6000)
-    onset = tire.outer_radius_m * 0.0 + table.rolling.boundaries_at(
-        e['ref']['omega_rad_s'], e['ref']['pressure_Pa'])
-    H = e['ref']['deflection_m']
-    band = np.zeros(H.shape, dtype=bool)
-    for k in (1, 2):
-        near = H - onset[:, k]
-        band |= (near >= 0.0) & (near < 5e-4)
-    out = ~band
-    assert np.all(e['load'][out] <= 1.0), np.max(e['load'][out])
-    assert np.all(e['pmax'][out] <= 1.0), np.max(e['pmax'][out])
-    # Known limit: the structural loss term g·KA·|z̄| has a kink where z̄ = 0, at θ = θ0, so
-    # an edge passing θ0 bends sharply in H; the edge goal holds away from that crossing.
-    ref = e['ref']
-    crossing = np.minimum(np.abs(ref['theta_fwd'] - ref['theta0']),
-                          np.abs(ref['theta_aft'] - ref['theta0'])) < 0.01
-    assert np.all(e['edge'][out & ~crossing] <= 1.0), np.max(e['edge'][out & ~crossing])
-    assert np.all(e['edge'][out & crossing] <= 5.0)
-    # At rest exactly, the rest part answers (the structural law has no loss at Ω = 0).
-    rest = table.lookup(0.0, 0.02, 2e5)
-    ref = solve(tire, 0.0, 0.02, 2e5, loss='structural')
-    assert rest['load_N'] == pytest.approx(float(ref.load_N), rel=5e-3)
+def test_structural_rest_part_answers_at_rest_exactly():
+    # At rest exactly the structural law has no loss (Eq. 56): the two-sided rest part answers.
+    tire, table = default_grid('bias_ply_7.50x14', 'structural')
+    H = np.linspace(0.0, table.deflection_range[1], 400)
+    p = np.linspace(*table.pressure_range, 400)
+    ref = solve(tire, 0.0, H, p, loss='structural').as_dict()
+    got = table.lookup(np.zeros(400), H, p)
+    e = {'ref': ref, 'got': got, **dict(zip(('load', 'drag', 'pmax', 'edge'),
+                                            scaled_errors(ref, got)))}
+    assert_goal(e)
+    assert_contact_and_flags(e)
+    one = table.lookup(0.0, 0.02, 2e5)
+    assert one['load_N'] == pytest.approx(float(solve(tire, 0.0, 0.02, 2e5).load_N), rel=5e-3)

@@ -7,7 +7,12 @@ import pytest
 
 from tire_shell_ros.model import Flag
 from tire_shell_ros.table import build_table, GridSpec, TireTable
-from tire_shell_ros.table.grid import fill_empty_no_contact, GridPart, node_deflections
+from tire_shell_ros.table.grid import (
+    fill_empty_no_contact,
+    GridPart,
+    node_deflections,
+    ROWS_BELOW,
+)
 from tire_shell_ros.table.lookup import STORED_FIELDS
 from tire_shell_ros.tire_file import load_tire
 
@@ -20,10 +25,10 @@ def onset(omega, p):
 
 
 def field(omega, H, p):
-    """Zero below the onset, sqrt(H - H_c) growth above it, smooth in Ω and p."""
+    """Zero below the onset, sqrt(H - H_c) growth above it (H < 0 too), smooth in Ω and p."""
     s = np.sqrt(np.maximum(H - onset(omega, p), 0.0))
-    return np.where(H >= np.maximum(onset(omega, p), 0.0), (1.0 + 0.002 * omega) * s
-                    * (1.0 + 0.1 * p / 1e5), 0.0)
+    return np.where(H >= onset(omega, p), (1.0 + 0.002 * omega) * s * (1.0 + 0.1 * p / 1e5),
+                    0.0)
 
 
 def synthetic_part(n_o=41, n_p=6, n_c=40):
@@ -32,8 +37,9 @@ def synthetic_part(n_o=41, n_p=6, n_c=40):
     o, p = np.meshgrid(omega, pressure, indexing='ij')
     raw = onset(o, p)
     on = np.clip(raw, 0.0, H_MAX)
+    first = np.maximum(raw, -ROWS_BELOW * H_MAX)     # rows start at an onset below H = 0
     boundaries = np.stack([0 * raw, raw, raw, np.full_like(raw, H_MAX)], axis=-1)
-    lower = np.stack([0 * raw, on, on], axis=-1)
+    lower = np.stack([0 * raw, first, first], axis=-1)
     upper = np.stack([np.maximum(on - 1e-12, 0.0), on, np.full_like(raw, H_MAX)], axis=-1)
     nodes, maps = (2, 2, n_c), ('linear', 'sqrt', 'sqrt')
     H = node_deflections(boundaries, lower, upper, nodes, maps)

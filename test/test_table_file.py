@@ -179,3 +179,49 @@ def test_save_refuses_to_overwrite(good):
         table.save(good)
     table.save(good, overwrite=True)
     assert TireTable.load(good).header['sha256'] == table.header['sha256']
+
+
+@pytest.fixture(scope='module')
+def structural(tmp_path_factory):
+    tire = load_tire('bias_ply_7.50x14')
+    table = build_table(tire, 'structural', GridSpec(n_omega=5, n_pressure=2, n_contact=6))
+    path = tmp_path_factory.mktemp('tables') / 'structural.npz'
+    table.save(path)
+    return table, path
+
+
+def test_structural_file_round_trip_gives_the_same_lookups(structural):
+    from tire_shell_ros.table.sided import SidedTable
+    table, path = structural
+    loaded = TireTable.load(path, tire=load_tire('bias_ply_7.50x14'), loss_law='structural')
+    assert isinstance(loaded, SidedTable)
+    assert sorted(loaded.header['parts']) == ['aft_inner', 'aft_outer', 'fwd_inner',
+                                              'fwd_outer', 'rest']
+    assert loaded.header['part_layouts']['fwd_inner']['boundaries'] == ['zero', 'side_onset',
+                                                                      'max']
+    rng = np.random.default_rng(3)
+    args = (rng.uniform(0, 160, 50), rng.uniform(0, 0.04, 50), rng.uniform(1e5, 3.5e5, 50))
+    a, b = table.lookup(*args), loaded.lookup(*args)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    one = loaded.lookup(80.0, 0.02, 2e5)
+    assert isinstance(one['load_N'], np.float64) and isinstance(one['flags'], np.int64)
+    assert one['load_N'] == table.lookup(80.0, 0.02, 2e5)['load_N']
+
+
+def test_structural_file_with_a_part_missing_or_no_layout(structural, tmp_path):
+    _table, path = structural
+    arrays = members(path)
+    for key in [k for k in arrays if k.startswith('aft_outer.')]:
+        del arrays[key]
+    header = header_of(arrays)
+    header['parts'].remove('aft_outer')
+    bad = tmp_path / 'part.npz'
+    write(bad, resign(arrays, header))
+    expect_error(bad, 'unknown table parts')
+    arrays = members(path)
+    header = header_of(arrays)
+    del header['part_layouts']
+    bad = tmp_path / 'layout.npz'
+    write(bad, resign(arrays, header))
+    expect_error(bad, 'no valid deflection segments for part')

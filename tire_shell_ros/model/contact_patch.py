@@ -13,6 +13,11 @@ import numpy as np
 VISCOUS = 'viscous'
 STRUCTURAL = 'structural'
 LOSS_LAWS = (VISCOUS, STRUCTURAL)
+# The structural law's two smooth branches, |z̄| taken as -z̄ (inside |θ| < θ0, where z̄ < 0)
+# or as +z̄ (outside) at every θ: the lookup table tabulates each edge on each branch.
+STRUCTURAL_INNER = 'structural_inner'
+STRUCTURAL_OUTER = 'structural_outer'
+STRUCTURAL_BRANCHES = (STRUCTURAL_INNER, STRUCTURAL_OUTER)
 
 # Edges are searched on u in (0, U_MAX]; sec(u) and its derivatives blow up at π/2.
 U_MAX = 1.45
@@ -69,7 +74,7 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
     loss_coeff : array_like
         Viscous: CWA (Eq. 18). Structural: g·KA for Ω > 0 and 0 at rest (Eq. 63).
     loss : str
-        ``'viscous'`` or ``'structural'``.
+        ``'viscous'`` or ``'structural'`` (or one of ``STRUCTURAL_BRANCHES``).
     derivative : bool
         Also return dPθ/du.
 
@@ -97,11 +102,12 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
         odd = loss_coeff * z1                    # +CWA·z̄'(θ): z̄' is odd, so side·z̄'(u)
     else:
         # Eq. 63-64: the loss pressure is g·KA·|z̄| against the motion; sign(z̄') = side.
-        odd = loss_coeff * np.abs(z0)
+        sign = np.sign(z0) if loss == STRUCTURAL else (-1.0 if loss == STRUCTURAL_INNER else 1.0)
+        odd = loss_coeff * (sign * z0)
     value = even + side * odd
     if not derivative:
         return value
-    d_odd = loss_coeff * z2 if loss == VISCOUS else loss_coeff * np.sign(z0) * z1
+    d_odd = loss_coeff * z2 if loss == VISCOUS else loss_coeff * sign * z1
     d_even = -(z5 + (2.0 + WA) * z3 + (1.0 + KA - WA) * z1)
     return value, d_even + side * d_odd
 

@@ -85,7 +85,7 @@ def loss_coefficient(tire, loss, omega_rad_s, CWA):
     """Return the loss coefficient of Eq. 22 (viscous CWA) or Eq. 63 (structural g·KA)."""
     if loss == contact_patch.VISCOUS:
         return CWA
-    if loss == contact_patch.STRUCTURAL:
+    if loss == contact_patch.STRUCTURAL or loss in contact_patch.STRUCTURAL_BRANCHES:
         # Rate independent: the same at every speed above zero, absent at rest (Eq. 56).
         return np.where(np.asarray(omega_rad_s) > 0.0, tire.structural_g * tire.KA, 0.0)
     raise ValueError(f'loss must be one of {contact_patch.LOSS_LAWS}, not {loss!r}')
@@ -153,7 +153,7 @@ def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
 
 
 def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
-          include_shear=False):
+          include_shear=False, below_flat=False):
     """
     Solve the report's model at operating points.
 
@@ -168,10 +168,18 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
     pressure_Pa : array_like, optional
         Inflation pressure p0 [Pa]; default the tire's.
     loss : {'viscous', 'structural'}
-        Loss law: viscous (sections III-VI) or structural / hysteresis (section VII).
+        Loss law: viscous (sections III-VI) or structural / hysteresis (section VII). The lookup
+        table also solves ``'structural_inner'`` / ``'structural_outer'``: the structural law
+        with |z̄| replaced by -z̄ / +z̄ at every θ (``contact_patch.STRUCTURAL_BRANCHES``), whose
+        edges are the structural law's inside and outside the θ0 crossing.
     include_shear : bool
         Add the edge shear mismatch Q_F, Q_A (Eqs. 49-52) to load and moment (Eq. 53). The
         report leaves them out (end of section V); they are reported either way.
+    below_flat : bool
+        Also solve H < 0 (otherwise INPUT_INVALID) as cos θ0 = 1 - H/a0 > 1: Eq. 24 with the
+        shell pressed less than flat, where the spinning, inflated shell has grown past a0 and
+        the patch exists at some H < 0 (θ0 is then reported NaN). cos θ0 enters every equation
+        only through Eqs. 24-27, so the lookup table starts its rows at such a negative onset.
 
     Returns
     -------
@@ -187,8 +195,9 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
 
     with np.errstate(invalid='ignore'):
         theta0_in = np.arccos(np.clip(1.0 - H_in / tire.outer_radius_m, -1.0, 1.0))
+        below = (H_in < 0.0) & bool(below_flat)
         invalid = (~np.isfinite(omega_in) | ~np.isfinite(H_in) | ~np.isfinite(p_in)
-                   | (H_in < 0.0) | (p_in < 0.0) | ~(theta0_in <= MAX_THETA0)
+                   | ((H_in < 0.0) & ~below) | (p_in < 0.0) | ~(theta0_in <= MAX_THETA0)
                    | (np.abs(omega_in) * tire.outer_radius_m > tire.max_speed_mps)
                    | (p_in > tire.max_pressure_Pa))
     flags |= np.where(invalid, int(Flag.INPUT_INVALID), 0)
@@ -198,6 +207,9 @@ def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
     p0 = np.where(invalid, 0.0, p_in)
     theta0 = np.where(invalid, 0.0, theta0_in)
     cos0 = np.cos(theta0)
+    if below_flat:
+        cos0 = np.where(below & ~invalid, 1.0 - H_in / tire.outer_radius_m, cos0)
+        theta0 = np.where(below, np.nan, theta0)
 
     groups = dimensionless_groups(tire, omega, p0)
     WA, PA = groups['WA'], groups['PA']

@@ -1,17 +1,24 @@
 """
 Build a lookup table from the model: choose the nodes, solve them all in one vectorized call.
 
-The deflection axis at each (Ω, p0) node is cut at the contact onsets (see ``grid``):
+The deflection axis at each (Ω, p0) node is cut at the contact onsets (see ``grid``).
+
+Viscous law, one part ``rolling`` with both edges in every row:
 
 0. ``[0, H_c)`` no contact (load 0, NO_CONTACT): 2 nodes, linear in H;
-1. ``[H_c, H_a)`` patch on the forward side only (the structural law's loss term makes Pθ(0+)
-   exceed Pθ(0-)); empty for the viscous law, whose two sides start together;
-2. ``[H_a, H_max]`` patch on both sides, ``sqrt`` coordinate.
+1. ``[H_c, H_c]`` empty; its lower boundary H_v <= H_c is the virtual onset
+   (``model.solve.virtual_onset_cos_theta0``), the origin of segment 2's coordinate;
+2. ``[H_c, H_max]`` patch, ``sqrt`` coordinate from H_v: the edges are near-linear in it.
 
-H_c comes from the model's closed form (Pθ(0+) is linear in cos θ0), kept unclamped so that
-its cubic interpolation in Ω stays exact where it crosses H = 0; H_a by bisection on the
-solved aft edge. Each segment's end nodes are evaluated a hair (1e-10·a0) on their own side of
-the onset and checked against the solved NO_CONTACT flag.
+Structural law (``sided``): four parts, one per edge (forward, aft) and branch of |z̄|
+(inner, outer), each cut once, at that edge's own onset: ``[0, onset)`` no contact,
+``[onset, H_max]`` sqrt from the onset; plus the two-sided ``rest`` part for Ω = 0 exactly.
+
+Onsets come from the model's closed forms (Pθ(0±) is linear in cos θ0), kept unclamped so that
+their cubic interpolation in Ω stays exact where they cross H = 0; below 0 a patch segment's
+rows start at the onset itself (down to ``grid.ROWS_BELOW`` of the range), solved with
+``solve(..., below_flat=True)``. Each segment's end nodes are evaluated a hair (1e-10·a0) on
+their own side of the onset, checked against the solver, and moved back to their nominal t.
 """
 
 import dataclasses
@@ -20,17 +27,19 @@ import time
 import numpy as np
 
 from tire_shell_ros.model import Flag, solve, STRUCTURAL, VISCOUS
+from tire_shell_ros.model.contact_patch import STRUCTURAL_INNER, STRUCTURAL_OUTER
 from tire_shell_ros.table.grid import (
     fill_empty_no_contact,
     GridPart,
     move_end_rows,
     node_deflections,
+    ROWS_BELOW,
     uniform_axis,
 )
 from tire_shell_ros.table.lookup import PRESSURE_SCALED, STORED_FIELDS, TableError, TireTable
 
 FORMAT_NAME = 'tire_shell_ros.lookup_table'
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 KMH = 1.0 / 3.6
 # How far (× a0) on its own side of an onset a segment's end node is evaluated.
 ONSET_GUARD = 1e-10
@@ -58,9 +67,10 @@ class GridSpec:
     theta0_max : float
         Largest deflection as θ0 [rad]: H_max = a0·(1 - cos θ0).
     n_side : int
-        Nodes of the one-sided patch segment (structural law).
+        Unused since table format 3 (the structural law's one-sided segment is gone: each edge
+        has its own part); kept so that existing grid specs and ``--n-side`` still parse.
     n_contact : int
-        Nodes of the two-sided patch segment.
+        Nodes of the patch segment (of every part).
     onset_map : str
         Coordinate above an onset: ``sqrt`` (t = sqrt(H - H_c), scaled), ``root3``, ``root4``
         (more nodes close to the onset).
@@ -141,25 +151,18 @@ def _origin_raw(tire, omega, pressure):
     return tire.outer_radius_m * (1.0 - c_v)
 
 
-def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
+def _verified_onset(raw, h_max, guard, contact):
     """
-    Segment limits at every (Ω, p0) node: boundaries (.., K + 1), lower and upper (.., K).
+    Check a closed-form onset against the solver; return (raw, above, below) per node.
 
-    Viscous (K = 3): [0, H_c, H_v, H_max]; the middle segment is empty (both sides start
-    at H_c) and only carries H_v < H_c, the origin of the two-sided segment's sqrt coordinate.
-    Structural (K = 3): [0, H_c, H_a, H_max] with H_a the aft onset (not below H_c).
+    ``above``/``below`` are the deflections of the first contact node and of the last
+    no-contact node, a guard either side of the onset; where the solver's own contact test
+    disagrees with the closed form, bisect on it.
     """
-    a0 = tire.outer_radius_m
-    guard = ONSET_GUARD * a0
-    raw = _onset_raw(tire, omega, pressure, loss)
     on = np.clip(raw, 0.0, h_max)
-    above = np.minimum(np.where(raw > 0.0, on + guard, 0.0), h_max)
+    floor = -ROWS_BELOW * h_max
+    above = np.minimum(np.maximum(raw, floor) + guard, h_max)
     below = np.maximum(on - guard, 0.0)
-
-    def contact(h):
-        return _has_contact(solve_fn(tire, omega, h, pressure, loss=loss))
-
-    # Check the closed form against the solver's own NO_CONTACT flag; bisect where it disagrees.
     wrong = ~contact(above) & (raw < h_max)
     wrong |= contact(below) & (raw > guard)
     if wrong.any():
@@ -169,72 +172,155 @@ def _onsets(tire, omega, pressure, loss, h_max, solve_fn):
         below = np.where(wrong, b_lo, below)
         above = np.where(wrong, b_hi, above)
         raw = np.where(wrong, b_hi, raw)
-    full_max = np.full(raw.shape, h_max)
-    zero = np.zeros(raw.shape)
-    if loss == VISCOUS:
-        origin = np.minimum(_origin_raw(tire, omega, pressure), raw)
-        boundaries = np.stack([zero, raw, origin, full_max], axis=-1)
-        lower = np.stack([zero, above, above], axis=-1)
-        upper = np.stack([below, above, full_max], axis=-1)
-        return boundaries, lower, upper
-    # Aft onset: the first H where the aft edge is > 0.
-    aft_raw = np.maximum(_onset_raw(tire, omega, pressure, loss, side=-1), raw)
-    aft_on = np.clip(aft_raw, 0.0, h_max)
-    aft_above = np.minimum(np.maximum(np.where(aft_raw > raw, aft_on + guard, above), above),
-                           h_max)
-    aft_below = np.where(aft_raw > raw, np.maximum(aft_on - guard, above), aft_above)
+    return raw, above, below
 
-    def aft_open(h):
-        s = solve_fn(tire, omega, h, pressure, loss=loss)
-        return ~(np.asarray(s.theta_aft) == 0.0)
 
-    wrong = ~aft_open(aft_above) & (aft_raw < h_max)
-    wrong |= aft_open(aft_below) & (aft_raw > raw + guard)
-    if wrong.any():
-        b_lo, b_hi = _bisect(aft_open, above, np.full(above.shape, h_max), BISECT_STEPS)
-        top_open = aft_open(np.full(above.shape, h_max))
-        fixed = np.where(top_open, b_hi, h_max)
-        aft_raw = np.where(wrong, fixed, aft_raw)
-        aft_above = np.where(wrong, fixed, aft_above)
-        aft_below = np.where(wrong, np.where(top_open, b_lo, h_max), aft_below)
-    boundaries = np.stack([zero, raw, aft_raw, full_max], axis=-1)
-    lower = np.stack([zero, above, aft_above], axis=-1)
-    upper = np.stack([below, aft_below, full_max], axis=-1)
+def _two_sided_limits(tire, omega, pressure, loss, h_max, solve_fn):
+    """
+    Viscous law (and any law at rest): boundaries [0, H_c, H_v, H_max] per node.
+
+    Both edges open at H_c. The middle segment is empty and only carries H_v <= H_c
+    (``model.solve.virtual_onset_cos_theta0``), the origin of the patch segment's sqrt
+    coordinate, in which both edges are near-linear from the onset on.
+    """
+    guard = ONSET_GUARD * tire.outer_radius_m
+
+    def contact(h):
+        return _has_contact(solve_fn(tire, omega, h, pressure, loss=loss, below_flat=True))
+
+    raw, above, below = _verified_onset(_onset_raw(tire, omega, pressure, loss), h_max, guard,
+                                        contact)
+    zero, full_max = np.zeros(raw.shape), np.full(raw.shape, h_max)
+    origin = np.minimum(_origin_raw(tire, omega, pressure), raw)
+    boundaries = np.stack([zero, raw, origin, full_max], axis=-1)
+    lower = np.stack([zero, above, above], axis=-1)
+    upper = np.stack([below, above, full_max], axis=-1)
     return boundaries, lower, upper
 
 
-def segment_layout(loss_law, spec):
-    """Names, nodes and coordinate maps of the deflection segments, and the boundary names."""
-    if loss_law == STRUCTURAL:
-        names = ('no_contact', 'forward_side_only', 'contact')
-        nodes = (2, spec.n_side, spec.n_contact)
-        maps = ('linear', spec.onset_map, spec.onset_map)
-        bounds = ('zero', 'contact_onset', 'aft_onset', 'max')
-    else:
-        names = ('no_contact', 'origin', 'contact')
-        nodes = (2, 2, spec.n_contact)
-        maps = ('linear', 'linear', spec.onset_map)
-        bounds = ('zero', 'contact_onset', 'virtual_onset', 'max')
-    return names, nodes, maps, bounds
+def _side_limits(tire, omega, pressure, side, branch, h_max, solve_fn):
+    """
+    Structural law, one side on one branch: boundaries [0, onset, H_max] per node.
+
+    Pθ(0±) = N - cos θ0·(8 + KA) ± g·KA·|cos θ0 - 1|: on the inner branch the forward side
+    opens at the model's closed form with +g·KA and the aft side with -g·KA; the outer branch
+    (z̄ > 0) swaps the two. Below 0 (contact at any H >= 0) the onset stays the origin.
+    """
+    guard = ONSET_GUARD * tire.outer_radius_m
+    edge = 'theta_fwd' if side > 0 else 'theta_aft'
+    sign = side if branch == STRUCTURAL_INNER else -side
+
+    def contact(h):
+        sol = solve_fn(tire, omega, h, pressure, loss=branch, below_flat=True)
+        return np.asarray(getattr(sol, edge)) > 0.0
+
+    raw, above, below = _verified_onset(
+        _onset_raw(tire, omega, pressure, STRUCTURAL, side=sign), h_max, guard, contact)
+    zero, full_max = np.zeros(raw.shape), np.full(raw.shape, h_max)
+    boundaries = np.stack([zero, raw, full_max], axis=-1)
+    lower = np.stack([zero, above], axis=-1)
+    upper = np.stack([below, full_max], axis=-1)
+    return boundaries, lower, upper
+
+
+def segment_layout(kind, spec):
+    """Names, nodes and coordinate maps of a part's deflection segments; boundary names."""
+    if kind == 'side':
+        return (('no_contact', 'contact'), (2, spec.n_contact), ('linear', spec.onset_map),
+                ('zero', 'side_onset', 'max'))
+    return (('no_contact', 'origin', 'contact'), (2, 2, spec.n_contact),
+            ('linear', 'linear', spec.onset_map),
+            ('zero', 'contact_onset', 'virtual_onset', 'max'))
+
+
+def _solve_rows(tire, loss, omega_eval, pressure_nodes, boundaries, lower, upper, nodes, maps,
+                solve_fn):
+    o = omega_eval[:, None, None]
+    p = pressure_nodes[None, :, None]
+    H, t_nominal, t_evaluated = node_deflections(boundaries, lower, upper, nodes, maps,
+                                                 return_coordinates=True)
+    sol = solve_fn(tire, o, H, p, loss=loss, below_flat=True)
+    return H, t_nominal, t_evaluated, sol
+
+
+def _finish_part(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags, t_nominal,
+                 t_evaluated):
+    move_end_rows(values, t_nominal, t_evaluated, nodes)
+    scaled = [STORED_FIELDS.index(f) for f in PRESSURE_SCALED]
+    values[..., scaled] /= pressure_nodes[None, :, None, None]
+    fill_empty_no_contact(values, flags, nodes[0])
+    return GridPart(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags)
 
 
 def _build_part(tire, loss, omega_nodes, omega_eval, pressure_nodes, spec, h_max, solve_fn):
-    o = omega_eval[:, None]
-    p = pressure_nodes[None, :]
-    o, p = np.broadcast_arrays(o, p)
-    boundaries, lower, upper = _onsets(tire, o, p, loss, h_max, solve_fn)
-    _names, nodes, maps, _bounds = segment_layout(loss, spec)
-    H, t_nominal, t_evaluated = node_deflections(boundaries, lower, upper, nodes, maps,
-                                                 return_coordinates=True)
-    sol = solve_fn(tire, o[..., None], H, p[..., None], loss=loss)
+    """Build a part with both sides in every row (viscous law; structural at rest)."""
+    o, p = np.broadcast_arrays(omega_eval[:, None], pressure_nodes[None, :])
+    boundaries, lower, upper = _two_sided_limits(tire, o, p, loss, h_max, solve_fn)
+    _names, nodes, maps, _bounds = segment_layout('both', spec)
+    H, t_nom, t_eval, sol = _solve_rows(tire, loss, omega_eval, pressure_nodes, boundaries,
+                                        lower, upper, nodes, maps, solve_fn)
     values = np.stack([np.asarray(getattr(sol, f), dtype=float) for f in STORED_FIELDS], axis=-1)
-    move_end_rows(values, t_nominal, t_evaluated, nodes)
-    scaled = [STORED_FIELDS.index(f) for f in PRESSURE_SCALED]
-    values[..., scaled] /= p[..., None, None]
     flags = np.asarray(sol.flags, dtype=np.int64)
-    fill_empty_no_contact(values, flags, nodes[0])
-    part = GridPart(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags)
+    part = _finish_part(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags,
+                        t_nom, t_eval)
     return part, int(H.size)
+
+
+# The fields a side part holds for its own side; the other side's are zero in it.
+SIDE_FIELDS = {+1: ('theta_fwd', 'x_fwd_m', 'shear_fwd_N'),
+               -1: ('theta_aft', 'x_aft_m', 'shear_aft_N')}
+
+
+def _build_side_part(tire, side, branch, omega_nodes, omega_eval, pressure_nodes, spec, h_max,
+                     solve_fn):
+    """
+    One side's edge on one branch of the structural law, and what follows from it alone.
+
+    Rows hold that side's edge, x and shear, its own share of Eq. 53 (load p0·a·b_w·θ, moment
+    ±p0·a²·b_w·θ²/2, drag = moment/axle height), the maximum contact pressure and every field
+    that does not depend on the patch; NO_CONTACT and EDGE_NOT_FOUND refer to this side.
+    The maximum pressure is Pθ(0+) of the inner branch wherever there is contact (the peak is
+    at the axle, the forward side's value there exceeding the aft's by 2·g·KA·(1 - cos θ0)).
+    """
+    from tire_shell_ros.model import contact_patch
+    from tire_shell_ros.model.groups import dimensionless_groups
+    from tire_shell_ros.model.solve import loss_coefficient
+    o, p = np.broadcast_arrays(omega_eval[:, None], pressure_nodes[None, :])
+    boundaries, lower, upper = _side_limits(tire, o, p, side, branch, h_max, solve_fn)
+    _names, nodes, maps, _bounds = segment_layout('side', spec)
+    H, t_nom, t_eval, sol = _solve_rows(tire, branch, omega_eval, pressure_nodes, boundaries,
+                                        lower, upper, nodes, maps, solve_fn)
+    fields = {f: np.array(getattr(sol, f), dtype=float) for f in STORED_FIELDS}
+    for name in SIDE_FIELDS[-side]:
+        fields[name] = np.zeros(H.shape)
+    theta = fields[SIDE_FIELDS[side][0]]
+    p0 = pressure_nodes[None, :, None]
+    a, width = tire.structural_radius_m, tire.width_m
+    cos0 = 1.0 - H / tire.outer_radius_m
+    fields['load_N'] = p0 * a * width * theta                               # Eq. 53
+    fields['moment_Nm'] = side * 0.5 * p0 * a * a * width * theta**2        # Eq. 53
+    fields['drag_N'] = fields['moment_Nm'] / (tire.outer_radius_m * cos0)
+    groups = dimensionless_groups(tire, o[..., None], p0)
+    WA, PA = np.broadcast_arrays(groups['WA'], groups['PA'], H)[:2]
+    KA = np.full(H.shape, float(tire.KA))
+    coeff = loss_coefficient(tire, STRUCTURAL, o[..., None], groups['CWA'])
+    peak = contact_patch.side_pressure(np.zeros(H.shape), 1.0, cos0, WA, KA,
+                                       contact_patch.static_offset(WA, KA, PA), coeff,
+                                       contact_patch.STRUCTURAL_INNER)
+    fields['max_pressure_Pa'] = np.where(theta > 0.0,
+                                         p0 + tire.shell_pressure_scale_Pa * peak, 0.0)
+    values = np.stack([fields[f] for f in STORED_FIELDS], axis=-1)
+    flags = np.asarray(sol.flags, dtype=np.int64) & ~int(Flag.NO_CONTACT | Flag.EDGE_NOT_FOUND)
+    flags |= np.where(theta == 0.0, int(Flag.NO_CONTACT), 0)
+    flags |= np.where(np.isnan(theta), int(Flag.EDGE_NOT_FOUND), 0)
+    part = _finish_part(omega_nodes, pressure_nodes, boundaries, nodes, maps, values, flags,
+                        t_nom, t_eval)
+    return part, int(H.size)
+
+
+# Structural parts: (name, side, branch).
+SIDE_PARTS = (('fwd_inner', +1, STRUCTURAL_INNER), ('aft_inner', -1, STRUCTURAL_INNER),
+              ('fwd_outer', +1, STRUCTURAL_OUTER), ('aft_outer', -1, STRUCTURAL_OUTER))
 
 
 def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=solve):
@@ -266,31 +352,53 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
     h_max = a0 * (1.0 - np.cos(spec.theta0_max))
     omega_nodes = uniform_axis(0.0, spec.speed_max_mps / a0, spec.n_omega)
     pressure_nodes = uniform_axis(spec.pressure_min_Pa, spec.pressure_max_Pa, spec.n_pressure)
-    structural = loss_law == STRUCTURAL
-    omega_eval = omega_nodes.copy()
-    if structural:
-        omega_eval[0] = REST_LIMIT_OMEGA
     say(f'solving {spec.n_omega} x {spec.n_pressure} (Ω, p0) nodes for the contact onsets')
-    rolling, count = _build_part(tire, loss_law, omega_nodes, omega_eval, pressure_nodes, spec,
-                                 h_max, solve_fn)
-    say(f'solved {count} grid nodes ({time.perf_counter() - start:.2f} s)')
-    parts = {'rolling': rolling}
-    if structural:
+    if loss_law == VISCOUS:
+        rolling, count = _build_part(tire, loss_law, omega_nodes, omega_nodes, pressure_nodes,
+                                     spec, h_max, solve_fn)
+        parts = {'rolling': rolling}
+    else:
+        omega_eval = omega_nodes.copy()
+        omega_eval[0] = REST_LIMIT_OMEGA
+        parts, count = {}, 0
+        for name, side, branch in SIDE_PARTS:
+            parts[name], n = _build_side_part(tire, side, branch, omega_nodes, omega_eval,
+                                              pressure_nodes, spec, h_max, solve_fn)
+            count += n
         rest_nodes = np.zeros(2)
-        parts['rest'], rest_count = _build_part(tire, loss_law, rest_nodes, rest_nodes,
-                                                pressure_nodes, spec, h_max, solve_fn)
-        count += rest_count
-        say(f'solved {rest_count} nodes at rest (Ω = 0 exactly)')
+        parts['rest'], n = _build_part(tire, loss_law, rest_nodes, rest_nodes, pressure_nodes,
+                                       spec, h_max, solve_fn)
+        count += n
+    say(f'solved {count} grid nodes ({time.perf_counter() - start:.2f} s)')
     elapsed = time.perf_counter() - start
     header = make_header(tire, loss_law, spec, parts, model_version(), elapsed, count)
-    return TireTable(header, tire, parts)
+    return make_table(header, tire, parts)
+
+
+def part_kind(name):
+    """Deflection layout of a part: ``'side'`` (one side of the structural law) or ``'both'``."""
+    return 'side' if name in {n for n, _s, _b in SIDE_PARTS} else 'both'
+
+
+def make_table(header, tire, parts, path=None):
+    """Return the table for these parts: ``SidedTable`` for side parts, else ``TireTable``."""
+    if 'fwd_inner' in parts:
+        from tire_shell_ros.table.sided import SidedTable
+        return SidedTable(header, tire, parts, path=path)
+    return TireTable(header, tire, parts, path=path)
 
 
 def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count):
     """Return the self-describing JSON header (the checksum is added when saving)."""
     from tire_shell_ros.model import FIELD_UNITS
-    rolling = parts['rolling']
-    names, _nodes, _maps, bounds = segment_layout(loss_law, spec)
+    first = parts['rolling'] if 'rolling' in parts else parts['fwd_inner']
+    layouts = {}
+    for name, part in parts.items():
+        names, _nodes, _maps, bounds = segment_layout(part_kind(name), spec)
+        layouts[name] = {
+            'segments': [{'name': n, 'map': m, 'nodes': k}
+                         for n, m, k in zip(names, part.segment_maps, part.segment_nodes)],
+            'boundaries': list(bounds)}
     return {
         'format': FORMAT_NAME,
         'format_version': FORMAT_VERSION,
@@ -304,19 +412,16 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
         'units': {f: FIELD_UNITS.get(f, '') for f in STORED_FIELDS + ('flags',)},
         'flag_bits': {f.name: int(f.value) for f in Flag if f.value},
         'axes': {
-            'omega': {'unit': 'rad/s', 'min': rolling.o_min, 'max': rolling.o_max,
-                      'count': rolling.n_o, 'spacing': 'uniform'},
-            'pressure': {'unit': 'Pa', 'min': rolling.p_min, 'max': rolling.p_max,
-                         'count': rolling.n_p, 'spacing': 'uniform'},
-            'deflection': {
-                'unit': 'm', 'min': rolling.h_min, 'max': rolling.h_max,
-                'segments': [
-                    {'name': name, 'map': m, 'nodes': n}
-                    for name, m, n in zip(names, rolling.segment_maps, rolling.segment_nodes)],
-                'boundaries': list(bounds),
-            },
+            'omega': {'unit': 'rad/s', 'min': first.o_min, 'max': first.o_max,
+                      'count': first.n_o, 'spacing': 'uniform'},
+            'pressure': {'unit': 'Pa', 'min': first.p_min, 'max': first.p_max,
+                         'count': first.n_p, 'spacing': 'uniform'},
+            'deflection': {'unit': 'm', 'min': first.h_min, 'max': first.h_max},
         },
         'parts': sorted(parts),
+        'part_layouts': layouts,
+        'side_parts': {n: {'side': 'forward' if sd > 0 else 'aft', 'branch': b}
+                       for n, sd, b in SIDE_PARTS if n in parts},
         'rest_limit_omega_rad_s': REST_LIMIT_OMEGA if 'rest' in parts else None,
         'interpolation': 'trilinear in (omega, segment coordinate t, pressure); boundaries '
                          'cubic Hermite in omega, linear in pressure; flags OR of cell corners',

@@ -32,6 +32,11 @@ _REVERSED = int(Flag.REVERSED_ROTATION)
 _NO_CONTACT = int(Flag.NO_CONTACT)
 # Points per chunk of a batch lookup: the (chunk, fields) temporaries stay in cache.
 CHUNK = 16384
+# A sqrt segment whose lower boundary (an onset) lies below the table's lowest deflection
+# starts its rows there, down to this fraction of the deflection range below it (the model
+# solves H < 0 as cos θ0 > 1): the rows then begin at the onset itself, where the fields
+# start, instead of extrapolating below a first row at H = 0.
+ROWS_BELOW = 0.05
 
 
 def uniform_axis(start, stop, count):
@@ -62,8 +67,7 @@ def node_deflections(boundaries, lower, upper, segment_nodes, segment_maps, *,
         it) and the t of the deflection actually evaluated, which differ at a guarded end.
 
     """
-    h_lo, h_hi = float(boundaries[0, 0, 0]), float(boundaries[0, 0, -1])
-    ordered = np.maximum.accumulate(np.clip(boundaries, h_lo, h_hi), axis=-1)
+    starts, ordered = row_starts(boundaries)
     columns, nominal, evaluated = [], [], []
     for k, (count, kind) in enumerate(zip(segment_nodes, segment_maps)):
         tau = np.linspace(0.0, 1.0, int(count))
@@ -75,7 +79,7 @@ def node_deflections(boundaries, lower, upper, segment_nodes, segment_maps, *,
             nominal.append(np.broadcast_to(tau, H.shape))
             evaluated.append(np.broadcast_to(tau, H.shape))
             continue
-        b_lo, b_hi = ordered[..., k:k + 1], ordered[..., k + 1:k + 2]
+        b_lo, b_hi = starts[..., k:k + 1], ordered[..., k + 1:k + 2]
         origin = np.minimum(boundaries[..., k:k + 1], b_lo)
         t0, span = _root_start(origin, b_lo, b_hi, power)
         t0 = np.minimum(t0, 1.0)
@@ -109,6 +113,22 @@ def move_end_rows(values, nominal, evaluated, segment_nodes):
                 w = np.where((t_e != t_n) & (t_o != t_e), (t_n - t_e) / (t_o - t_e), 0.0)
             values[..., end, :] += w[..., None] * (values[..., other, :] - values[..., end, :])
         start += count
+
+
+def row_starts(boundaries):
+    """
+    Deflection [m] of each segment's first row as the grid assigns it, shape (..., K).
+
+    The running maximum of the boundaries, clamped to the deflection range, except that
+    segments above the first start at the running maximum of their own lower boundaries only,
+    clamped below at ``ROWS_BELOW`` of the range under the lowest deflection.
+    """
+    b = np.asarray(boundaries, dtype=float)
+    h_lo, h_hi = float(b.reshape(-1, b.shape[-1])[0, 0]), float(b.reshape(-1, b.shape[-1])[0, -1])
+    ordered = np.maximum.accumulate(np.clip(b, h_lo, h_hi), axis=-1)
+    floor = h_lo - ROWS_BELOW * (h_hi - h_lo)
+    inner = np.maximum.accumulate(np.clip(b[..., 1:-1], floor, h_hi), axis=-1)
+    return np.concatenate([ordered[..., :1], inner], axis=-1), ordered
 
 
 def _root_start(origin, lo, hi, power):
@@ -198,12 +218,16 @@ class GridPart:
         self.sqrt_arr = powers > 1.0          # anchored at the (unclamped) onset
         self.inv_power = 1.0 / powers
         self.inv_power_list = self.inv_power.tolist()
-        # dB/dΩ at the nodes, second order everywhere (exact for the Ω² of the onset).
+        # dB/dΩ at the nodes, second order everywhere (exact for the Ω² of the onset), 0 at Ω = 0.
         if n_o >= 3 and self.o_step > 0:
             self.boundary_slopes = np.gradient(self.boundaries, self.o_step, axis=0,
                                                edge_order=2)
         else:
             self.boundary_slopes = np.zeros_like(self.boundaries)
+        if self.o_min == 0.0:
+            # Every boundary depends on Ω through Ω² only (WA; CWA² for the viscous virtual
+            # onset): flat at Ω = 0, where a one-sided difference would be off by O(ΔΩ³).
+            self.boundary_slopes[0] = 0.0
         self.flat_bounds = np.ascontiguousarray(self.boundaries.reshape(n_o * n_p, -1))
         self.flat_slopes = np.ascontiguousarray(
             (self.boundary_slopes * self.o_step).reshape(n_o * n_p, -1))
@@ -212,9 +236,9 @@ class GridPart:
         self.slopes_list = self.flat_slopes.tolist()
         # Each node's own sqrt coordinate: its first row sits at t0 = t(lo) of
         # t = sqrt((H - origin)/(hi - origin)), origin being the unclamped onset.
-        ordered = np.maximum.accumulate(
-            np.clip(self.flat_bounds, self.h_min, self.h_max), axis=1)
-        lo, hi = ordered[:, :-1], ordered[:, 1:]
+        starts, ordered = row_starts(self.flat_bounds)
+        lo = np.where(self.sqrt_arr, starts, ordered[:, :-1])
+        hi = ordered[:, 1:]
         origin = np.where(self.sqrt_arr, np.minimum(self.flat_bounds[:, :-1], lo), lo)
         t0, _span = _root_start(origin, lo, hi, 1.0 / self.inv_power)
         t0 = np.where(self.sqrt_arr, np.minimum(t0, 1.0), 0.0)

@@ -2,8 +2,10 @@
 The table file: a ``.npz`` (numpy's zip of ``.npy`` arrays, read with allow_pickle=False).
 
 Members: ``header`` (uint8 bytes of a UTF-8 JSON document: axes, fields, units, tire constants,
-loss law, model version, grid spec, sha256) and, per part P (``rolling``, optionally ``rest``),
-``P.omega_nodes``, ``P.pressure_nodes``, ``P.boundaries``, ``P.values``, ``P.flags``.
+loss law, model version, grid spec, each part's deflection segments, sha256) and, per part P
+(viscous: ``rolling``; structural: ``fwd_inner``, ``aft_inner``, ``fwd_outer``, ``aft_outer``
+and ``rest``), ``P.omega_nodes``, ``P.pressure_nodes``, ``P.boundaries``, ``P.values``,
+``P.flags``.
 
 The sha256 covers the header (without its ``sha256`` key, canonical JSON) and every array's
 name, dtype, shape and bytes, so an edited header or array is caught. Every problem found while
@@ -23,12 +25,13 @@ import zipfile
 import numpy as np
 
 from tire_shell_ros.model import Tire
-from tire_shell_ros.table.build import FORMAT_NAME, FORMAT_VERSION
+from tire_shell_ros.table.build import FORMAT_NAME, FORMAT_VERSION, make_table
 from tire_shell_ros.table.grid import GridPart, SEGMENT_MAPS
-from tire_shell_ros.table.lookup import STORED_FIELDS, TableError, TireTable
+from tire_shell_ros.table.lookup import STORED_FIELDS, TableError
 
 ARRAYS = ('omega_nodes', 'pressure_nodes', 'boundaries', 'values', 'flags')
-PARTS = ('rolling', 'rest')
+# The part sets a table may have: viscous, and structural (one per edge and branch, and rest).
+PART_SETS = (['rolling'], ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer', 'rest'])
 _DTYPES = {'omega_nodes': '<f8', 'pressure_nodes': '<f8', 'boundaries': '<f8', 'values': '<f8',
            'flags': '<i8'}
 
@@ -66,7 +69,7 @@ def checksum(header, arrays):
 def table_arrays(table):
     """Return the arrays a table file stores, by member name."""
     arrays = {}
-    parts = {'rolling': table.rolling, 'rest': table.rest}
+    parts = getattr(table, 'parts', None) or {'rolling': table.rolling, 'rest': table.rest}
     for part_name, part in parts.items():
         if part is None:
             continue
@@ -180,9 +183,14 @@ def _check_part(path, name, arrays, header):
                              f'expected {_DTYPES[key]}')
     o, p = arrays[f'{name}.omega_nodes'], arrays[f'{name}.pressure_nodes']
     b, v, f = (arrays[f'{name}.{k}'] for k in ('boundaries', 'values', 'flags'))
-    segments = header['axes']['deflection']['segments']
-    nodes = [int(s['nodes']) for s in segments]
-    maps = [s['map'] for s in segments]
+    layout = header.get('part_layouts')
+    segments = layout.get(name, {}).get('segments') if isinstance(layout, dict) else None
+    try:
+        nodes = [int(s['nodes']) for s in segments]
+        maps = [s['map'] for s in segments]
+    except (TypeError, KeyError, ValueError):
+        raise TableError(f'{path}: table header has no valid deflection segments for part '
+                         f'{name!r}') from None
     problems = []
     if o.ndim != 1 or o.size < 2 or p.ndim != 1 or p.size < 2:
         problems.append('axes need at least 2 nodes each')
@@ -274,7 +282,9 @@ def load_table(path, *, tire=None, loss_law=None, check_model=True):
     if loss_law is not None and header['loss_law'] != loss_law:
         raise TableError(f'{path}: built for the {header["loss_law"]!r} loss law, not '
                          f'{loss_law!r}')
-    if sorted(header['parts']) not in (['rolling'], ['rest', 'rolling']):
-        raise TableError(f'{path}: unknown table parts {header["parts"]}')
+    expected = PART_SETS[0] if header['loss_law'] == 'viscous' else PART_SETS[1]
+    if not isinstance(header['parts'], list) or sorted(header['parts']) != expected:
+        raise TableError(f'{path}: unknown table parts {header["parts"]} for the '
+                         f'{header["loss_law"]!r} loss law (expected {expected})')
     parts = {name: _check_part(path, name, arrays, header) for name in header['parts']}
-    return TireTable(header, table_tire, parts, path=path)
+    return make_table(header, table_tire, parts, path=path)

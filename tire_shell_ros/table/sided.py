@@ -1,0 +1,158 @@
+"""
+The structural law's table: each patch edge tabulated on its own, then combined.
+
+The structural loss pressure g·KA·|z̄| (Eq. 63) has a kink at z̄ = 0, i.e. at θ = θ0 (Eq. 24).
+It makes the structural law's patch piecewise: where the patch exists at every deflection
+(N > 8 + KA, high speed), both edges lie outside θ0 below the deflection H_k at which they
+pass it together (``model.solve.structural_kink_cos_theta0``) and inside above; elsewhere they
+lie inside. Each edge on each branch (|z̄| = -z̄ inside, +z̄ outside) is one smooth function
+of (Ω, H, p0) that grows like sqrt(H - its own onset) across the whole grid, but the two sides
+open at different deflections whose order swaps where N = 8 + KA, and all onsets and H_k meet
+at H = 0 there: no one cut of the H axis fits both edges. So the table holds four side parts
+(``fwd_inner``, ``aft_inner``, ``fwd_outer``, ``aft_outer``), each a ``GridPart`` cut at its own
+onset only, and a lookup takes each edge from its inner part at H >= H_k and its outer part
+below (H_k in closed form at the query), then adds the sides' shares of Eq. 53 (load, moment,
+drag) and takes everything else from the forward part. At Ω = 0 exactly the structural law has
+no loss: the two-sided ``rest`` part answers, as in ``TireTable``.
+"""
+
+import math
+
+import numpy as np
+
+from tire_shell_ros.model import Flag
+from tire_shell_ros.model.groups import dimensionless_groups
+from tire_shell_ros.model.solve import structural_kink_cos_theta0
+from tire_shell_ros.table import kernels
+from tire_shell_ros.table.grid import CHUNK
+from tire_shell_ros.table.lookup import TireTable
+
+_NO_CONTACT = int(Flag.NO_CONTACT)
+# Taken from the aft part; load, moment and drag are the sum of both parts; the rest forward.
+AFT_FIELDS = ('theta_aft', 'x_aft_m', 'shear_aft_N')
+SUMMED_FIELDS = ('load_N', 'drag_N', 'moment_Nm')
+
+
+class SidedTable(TireTable):
+    """
+    A structural-law table of four side parts and a rest part (see the module docstring).
+
+    Same interface as ``TireTable``; ``rolling`` is the ``fwd_inner`` part (its axes, and its
+    onset boundary is where the patch appears) and ``parts`` holds all five.
+    """
+
+    def __init__(self, header, tire, parts, path=None):
+        super().__init__(header, tire, {'rolling': parts['fwd_inner'], 'rest': parts.get('rest')},
+                         path=path)
+        self.parts = dict(parts)
+        self._aft = [self.fields.index(f) for f in AFT_FIELDS]
+        self._summed = [self.fields.index(f) for f in SUMMED_FIELDS]
+        # WA = Ω̄²/α² is Ω² times, and PA = PO/α² is p0 times, a constant of the tire (Eqs.
+        # 14-18): one evaluation gives both, then a query costs two products.
+        unit = dimensionless_groups(tire, 1.0, 1.0)
+        self._wa_per_omega2, self._pa_per_pa = float(unit['WA']), float(unit['PA'])
+        self._ka = float(tire.KA)
+        self._row = np.empty((1, len(self.fields)))
+        self._row_aft = np.empty((1, len(self.fields)))
+        self._cell = np.empty(1, dtype=np.int64)
+
+    def kink_deflection(self, omega, pressure):
+        """Deflection H_k [m] at which both edges pass θ0 (< 0: none at H >= 0)."""
+        c_k = structural_kink_cos_theta0(self._wa_per_omega2 * omega * omega, self._ka,
+                                         self._pa_per_pa * pressure)
+        return self.a0 * (1.0 - c_k)
+
+    def _evaluate(self, part, o, h, p):
+        """One part's fields (pressure-scaled ones multiplied back), cell flags; 1-D inputs."""
+        m = o.size
+        out = np.empty((m, len(self.fields)))
+        cell = np.empty(m, dtype=np.int64)
+        if m == 0:
+            return out, cell
+        if kernels.KERNEL is not None:
+            kernels.run(part, self._scaled, o, h, p, out, cell)
+            return out, cell
+        for start in range(0, m, CHUNK):
+            sl = slice(start, start + CHUNK)
+            values, fl = part.interpolate(*part.locate(o[sl], h[sl], p[sl]))
+            if self._scaled_list:
+                values[:, self._scaled_index] *= p[sl][:, None]
+            out[sl], cell[sl] = values, fl
+        return out, cell
+
+    def _sides(self, o, h, p):
+        """Combine the forward and aft parts (inner at H >= H_k, outer below) at 1-D inputs."""
+        outer = h < self.kink_deflection(o, p)
+        fwd = np.empty((o.size, len(self.fields)))
+        aft = np.empty((o.size, len(self.fields)))
+        f_cell = np.empty(o.size, dtype=np.int64)
+        a_cell = np.empty(o.size, dtype=np.int64)
+        for branch, index in (('inner', np.nonzero(~outer)[0]), ('outer', np.nonzero(outer)[0])):
+            if index.size == 0:
+                continue
+            o_, h_, p_ = o[index], h[index], p[index]
+            fwd[index], f_cell[index] = self._evaluate(self.parts[f'fwd_{branch}'], o_, h_, p_)
+            aft[index], a_cell[index] = self._evaluate(self.parts[f'aft_{branch}'], o_, h_, p_)
+        fwd[:, self._aft] = aft[:, self._aft]
+        fwd[:, self._summed] += aft[:, self._summed]
+        # NO_CONTACT only where neither side has a patch; every other flag from either side.
+        cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
+        return fwd, cell
+
+    def _interpolate(self, oc, hc, pc):
+        """All stored fields (N, F) and cell flags at clamped valid 1-D inputs."""
+        if self.rest is None or not np.any(oc == 0.0):
+            return self._sides(oc, hc, pc)
+        out = np.empty((oc.size, len(self.fields)))
+        cell = np.empty(oc.size, dtype=np.int64)
+        at_rest = oc == 0.0
+        rolling, rest = np.nonzero(~at_rest)[0], np.nonzero(at_rest)[0]
+        out[rolling], cell[rolling] = self._sides(oc[rolling], hc[rolling], pc[rolling])
+        out[rest], cell[rest] = self._evaluate(self.rest, oc[rest], hc[rest], pc[rest])
+        return out, cell
+
+    def _lookup_scalar(self, omega, deflection, pressure):
+        if not (math.isfinite(omega) and math.isfinite(deflection) and math.isfinite(pressure)
+                and deflection >= 0.0 and pressure >= 0.0):
+            return self._invalid_scalar(omega, deflection, pressure)
+        part, omega, deflection, pressure, flags = self._clamp_scalar(
+            omega, deflection, pressure)
+        if part is self.rest:
+            return super()._lookup_scalar(omega, deflection, pressure)
+        branch = 'outer' if deflection < self.kink_deflection(omega, pressure) else 'inner'
+        fwd, f_cell = self._point(self.parts[f'fwd_{branch}'], omega, deflection, pressure,
+                                  self._row)
+        aft, a_cell = self._point(self.parts[f'aft_{branch}'], omega, deflection, pressure,
+                                  self._row_aft)
+        row = fwd.copy()
+        row[self._aft] = aft[self._aft]
+        row[self._summed] += aft[self._summed]
+        cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
+        out = dict(zip(self.fields, row))
+        out['omega_rad_s'] = np.float64(omega)
+        out['speed_mps'] = np.float64(omega * self.a0)
+        out['deflection_m'] = np.float64(deflection)
+        out['pressure_Pa'] = np.float64(pressure)
+        out['theta0'] = np.float64(math.acos(1.0 - deflection / self.a0))
+        out['flags'] = np.int64(flags | cell)
+        return out
+
+    def _point(self, part, omega, deflection, pressure, buffer):
+        """One part at one clamped point: (fields row, cell flags as int)."""
+        if kernels.KERNEL is not None:
+            kernels.run(part, self._scaled, np.array((omega,)), np.array((deflection,)),
+                        np.array((pressure,)), buffer, self._cell)
+            return buffer[0], int(self._cell[0])
+        row, cell = part.point(omega, deflection, pressure)
+        row = np.array(row, dtype=float)
+        row[self._scaled_index] *= pressure
+        return row, int(cell)
+
+    def _load_at(self, oc, hc, pc):
+        """Interpolated load [N] only (the inverse's inner loop)."""
+        return self._interpolate(oc, hc, pc)[0][:, self._load_index]
+
+    def describe(self):
+        """One-paragraph summary: tire, loss law, axes and node counts."""
+        return (super().describe() + f'; parts {", ".join(sorted(self.parts))} (each edge on '
+                'each branch of |z̄| on its own, combined at lookup)')
