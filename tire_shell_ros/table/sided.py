@@ -82,17 +82,15 @@ class SidedTable(TireTable):
 
     def _sides(self, o, h, p):
         """Combine the forward and aft parts (inner at H >= H_k, outer below) at 1-D inputs."""
-        outer = h < self.kink_deflection(o, p)
-        fwd = np.empty((o.size, len(self.fields)))
-        aft = np.empty((o.size, len(self.fields)))
-        f_cell = np.empty(o.size, dtype=np.int64)
-        a_cell = np.empty(o.size, dtype=np.int64)
-        for branch, index in (('inner', np.nonzero(~outer)[0]), ('outer', np.nonzero(outer)[0])):
-            if index.size == 0:
-                continue
+        # Most points lie above the kink: every point through the inner parts, then the few
+        # below it again through the outer ones.
+        fwd, f_cell = self._evaluate(self.parts['fwd_inner'], o, h, p)
+        aft, a_cell = self._evaluate(self.parts['aft_inner'], o, h, p)
+        index = np.nonzero(h < self.kink_deflection(o, p))[0]
+        if index.size:
             o_, h_, p_ = o[index], h[index], p[index]
-            fwd[index], f_cell[index] = self._evaluate(self.parts[f'fwd_{branch}'], o_, h_, p_)
-            aft[index], a_cell[index] = self._evaluate(self.parts[f'aft_{branch}'], o_, h_, p_)
+            fwd[index], f_cell[index] = self._evaluate(self.parts['fwd_outer'], o_, h_, p_)
+            aft[index], a_cell[index] = self._evaluate(self.parts['aft_outer'], o_, h_, p_)
         fwd[:, self._aft] = aft[:, self._aft]
         fwd[:, self._summed] += aft[:, self._summed]
         # NO_CONTACT only where neither side has a patch; every other flag from either side.
