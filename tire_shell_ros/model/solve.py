@@ -132,7 +132,8 @@ def structural_kink_cos_theta0(WA, KA, PA):
 
     The loss pressure g·KA·|z̄| (Eq. 63) has a kink where z̄ = 0, at θ = θ0 (Eq. 24), so the
     edges, and load and drag with them, bend where an edge crosses θ0. There z̄ = 0 and
-    cos θ0/cos θ = 1, so Eq. 22 with Eqs. 26-27 leaves, with S = sec² θ0,
+    cos θ0/cos θ = 1, so Eq. 63 (Eq. 22 with the structural loss term, which vanishes with z̄)
+    with Eqs. 26-27 leaves, with S = sec² θ0,
     Pθ(θ0) = WA·(1 + PA/(1 + KA)) - (24S² - 20S + 1) - (2 + WA)·(2S - 1), the same on both
     sides: the edges sit at θ0 where 24S² + (2WA - 16)·S - (1 + WA + WA·(1 + PA/(1 + KA))) = 0.
     Returns 1/sqrt(S) of its positive root; > 1 (no crossing at any H >= 0) exactly where the
