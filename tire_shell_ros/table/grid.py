@@ -3,13 +3,16 @@ The interpolation engine: one tabulated part of a table over (Ω, H, p0), pure n
 
 A part stores node values on uniform axes of wheel speed Ω and inflation pressure p0. The
 deflection axis is not one uniform axis: at each (Ω, p0) node it is cut at the *boundaries*
-(0, contact onset, second-side onset, H_max) into segments, and each segment has its own
-uniform local coordinate t in [0, 1]:
+(0, the onsets of the part's layout, H_max; see ``build``) into segments, and each segment has
+its own uniform local coordinate t in [0, 1]:
 
 - ``linear``: H = lo + (hi - lo)·t (the no-contact range, where fields are smooth in H);
-- ``sqrt``: H = lo + (hi - lo)·t², i.e. t = sqrt((H - lo)/(hi - lo)). Just above an onset the
-  patch edges and the load grow like sqrt(H - H_c): in t they are smooth, so linear
-  interpolation in t meets the accuracy goal with few nodes where a plain H grid cannot.
+- ``sqrt``: H = origin + (hi - origin)·t², i.e. t = sqrt((H - origin)/(hi - origin)), the
+  origin being the segment's unclamped lower boundary (an onset, or below it the viscous law's
+  virtual onset). Just above an onset the patch edges and the load grow like sqrt(H - origin):
+  in t they are smooth, so linear interpolation in t meets the accuracy goal with few nodes
+  where a plain H grid cannot. A node's rows start at its own t0 = t(first row), below H = 0
+  where the onset is (``ROWS_BELOW``).
 
 Lookup finds the cell arithmetically (uniform axes, precomputed strides), interpolates the
 boundaries at (Ω, p0) (cubic Hermite in Ω, exact for the Ω² dependence of the onset, linear in
