@@ -33,9 +33,6 @@ def add_arguments(parser):
                       help='largest deflection as θ0, H = a0(1 - cos θ0) (default %(default)s)')
     grid.add_argument('--n-contact', type=int, default=_DEFAULT.n_contact,
                       help='deflection nodes above the contact onset (default %(default)s)')
-    grid.add_argument('--n-side', type=int, default=_DEFAULT.n_side,
-                      help='nodes of the forward-only patch range, structural law (default '
-                           '%(default)s)')
 
 
 def run(args):
@@ -50,7 +47,7 @@ def run(args):
     spec = GridSpec(speed_max_mps=args.speed_max, n_omega=args.n_omega,
                     pressure_min_Pa=args.pressure_min, pressure_max_Pa=args.pressure_max,
                     n_pressure=args.n_pressure, theta0_max=args.theta0_max,
-                    n_side=args.n_side, n_contact=args.n_contact)
+                    n_contact=args.n_contact)
     start = time.perf_counter()
     try:
         table = build_table(tire, args.loss, spec,

@@ -66,9 +66,6 @@ class GridSpec:
         Uniform p0 nodes.
     theta0_max : float
         Largest deflection as θ0 [rad]: H_max = a0·(1 - cos θ0).
-    n_side : int
-        Unused since table format 3 (the structural law's one-sided segment is gone: each edge
-        has its own part); kept so that existing grid specs and ``--n-side`` still parse.
     n_contact : int
         Nodes of the patch segment (of every part).
     onset_map : str
@@ -83,7 +80,6 @@ class GridSpec:
     pressure_max_Pa: float = 350e3
     n_pressure: int = 12
     theta0_max: float = 0.5
-    n_side: int = 12
     n_contact: int = 96
     onset_map: str = 'sqrt'
 
@@ -96,7 +92,7 @@ class GridSpec:
              'need 0 < pressure_min_Pa < pressure_max_Pa'),
             (self.n_pressure >= 2, 'n_pressure must be >= 2'),
             (0.0 < self.theta0_max <= 1.2, 'theta0_max must be in (0, 1.2] rad'),
-            (self.n_side >= 2 and self.n_contact >= 2, 'n_side and n_contact must be >= 2'),
+            (self.n_contact >= 2, 'n_contact must be >= 2'),
             (self.onset_map in ('sqrt', 'root3', 'root4'), 'onset_map must be sqrt|root3|root4'),
         ]
         for ok, message in checks:
