@@ -4,7 +4,8 @@ Benchmark the lookup table against scipy's RegularGridInterpolator on the same a
 Prints: default table build time; one-point lookup latency; batch lookups per second (10^6
 points), each next to RegularGridInterpolator (linear, all fields at once) built once on the
 same node arrays and called in the same run, and the ratio. Goals (issue 4): build < 2 s,
-one point < 10 µs, batch > 5e6 points/s.
+one point < 10 µs, batch > 5e6 points/s. Last, the same figures for the structural law's
+table (not the default; a lookup there combines two of its four side parts).
 
     .venv/bin/python bench/bench_table.py [--tire NAME] [--points N]
 """
@@ -86,6 +87,16 @@ def main():
     inv = best_of(lambda: table.deflection_for_load(2000.0, 82.0, 165474.18), repeat=3,
                   number=20)
     print(f'inverse (deflection for load), one point: {inv * 1e6:.0f} µs')
+
+    # Not the default table: the structural law's (two of four side parts per point).
+    start = time.perf_counter()
+    structural = build_table(tire, 'structural', GridSpec())
+    s_build = time.perf_counter() - start
+    s_one = best_of(lambda: structural.lookup(o1, h1, p1), repeat=5, number=5000)
+    s_batch = best_of(lambda: structural.lookup(omega, H, p), repeat=3, number=1)
+    print(f'structural table (not the default): build {s_build:.2f} s, one point '
+          f'{s_one * 1e6:.1f} µs, batch {n / s_batch / 1e6:.2f} M points/s '
+          f'({s_batch / batch:.1f}x the viscous batch time)')
 
 
 if __name__ == '__main__':

@@ -52,9 +52,6 @@ class SidedTable(TireTable):
         unit = dimensionless_groups(tire, 1.0, 1.0)
         self._wa_per_omega2, self._pa_per_pa = float(unit['WA']), float(unit['PA'])
         self._ka = float(tire.KA)
-        self._row = np.empty((1, len(self.fields)))
-        self._row_aft = np.empty((1, len(self.fields)))
-        self._cell = np.empty(1, dtype=np.int64)
 
     def kink_deflection(self, omega, pressure):
         """Deflection H_k [m] at which both edges pass θ0 (< 0: none at H >= 0)."""
@@ -118,11 +115,9 @@ class SidedTable(TireTable):
         if part is self.rest:
             return super()._lookup_scalar(omega, deflection, pressure)
         branch = 'outer' if deflection < self.kink_deflection(omega, pressure) else 'inner'
-        fwd, f_cell = self._point(self.parts[f'fwd_{branch}'], omega, deflection, pressure,
-                                  self._row)
-        aft, a_cell = self._point(self.parts[f'aft_{branch}'], omega, deflection, pressure,
-                                  self._row_aft)
-        row = fwd.copy()
+        fwd, f_cell = self._point(self.parts[f'fwd_{branch}'], omega, deflection, pressure)
+        aft, a_cell = self._point(self.parts[f'aft_{branch}'], omega, deflection, pressure)
+        row = fwd
         row[self._aft] = aft[self._aft]
         row[self._summed] += aft[self._summed]
         cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
@@ -135,12 +130,15 @@ class SidedTable(TireTable):
         out['flags'] = np.int64(flags | cell)
         return out
 
-    def _point(self, part, omega, deflection, pressure, buffer):
+    def _point(self, part, omega, deflection, pressure):
         """One part at one clamped point: (fields row, cell flags as int)."""
         if kernels.KERNEL is not None:
+            # Fresh buffers each call: a table may be shared by threads (a node's reload).
+            row = np.empty((1, len(self.fields)))
+            cell = np.empty(1, dtype=np.int64)
             kernels.run(part, self._scaled, np.array((omega,)), np.array((deflection,)),
-                        np.array((pressure,)), buffer, self._cell)
-            return buffer[0], int(self._cell[0])
+                        np.array((pressure,)), row, cell)
+            return row[0], int(cell[0])
         row, cell = part.point(omega, deflection, pressure)
         row = np.array(row, dtype=float)
         row[self._scaled_index] *= pressure
