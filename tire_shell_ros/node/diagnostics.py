@@ -10,6 +10,8 @@ missing, stale or invalid, or the point has no finite solution); WARN means outp
 but need care (clamped to the table, model flags, stale pressure, recording failed).
 """
 
+import itertools
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 # Levels as ints (rclpy gives DiagnosticStatus.OK etc. as one-byte ``bytes``).
@@ -17,24 +19,35 @@ OK = 0
 WARN = 1
 ERROR = 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+# Versions are unique across Health objects: a replaced Health never looks unchanged.
+_VERSIONS = itertools.count()
 
 
 class Health:
-    """Conditions by key: ``key -> (level, message)``; absent keys are fine."""
+    """
+    Conditions by key: ``key -> (level, message)``; absent keys are fine.
+
+    ``version`` changes whenever a condition does (and only then), so a caller at 1 kHz can
+    tell "nothing changed" without building the summary.
+    """
 
     def __init__(self):
         self._conditions = {}
+        self.version = next(_VERSIONS)
 
     def set(self, key, level, message):
         """Raise (or lower) condition ``key`` to ``level`` with ``message``."""
         if level == OK:
-            self._conditions.pop(key, None)
-        else:
+            self.clear(key)
+        elif self._conditions.get(key) != (level, message):
             self._conditions[key] = (level, message)
+            self.version = next(_VERSIONS)
 
     def clear(self, key):
         """Remove condition ``key``."""
-        self._conditions.pop(key, None)
+        if key in self._conditions:
+            del self._conditions[key]
+            self.version = next(_VERSIONS)
 
     def level_of(self, key):
         """Return the level of condition ``key`` (OK when absent)."""

@@ -43,12 +43,12 @@ def rotation_sign(result):
 
 def missing_fields(result):
     """Return the names of ``REQUIRED_FINITE`` fields that are NaN/Inf in ``result``."""
-    return [name for name in REQUIRED_FINITE if not math.isfinite(float(result[name]))]
+    return [name for name in REQUIRED_FINITE if not math.isfinite(result[name])]
 
 
 def state_values(result, extra_flags=0):
     """Return ``tire_state`` data in ``STATE_FIELDS`` order (flags OR ``extra_flags``)."""
-    values = [float(result[name]) for name in STATE_FIELDS[:-1]]
+    values = [float(result[name]) for name in _STATE_VALUES]
     values.append(float(int(result['flags']) | int(extra_flags)))
     return values
 
@@ -58,12 +58,17 @@ def patch_values(result):
     return [float(result[name]) for name in PATCH_FIELDS]
 
 
+_STATE_VALUES = STATE_FIELDS[:-1]
+
+
 class OutputMessages:
     """
     The three output messages of one wheel, built once and refilled for every output.
 
     rclpy serializes a message when it is published, so reusing the objects is safe and
-    spares rebuilding the labeled layouts at 1 kHz.
+    spares rebuilding the labeled layouts at 1 kHz. The wrench is filled for every output;
+    the two arrays only when someone needs them (``fill_arrays``: subscribed or recording),
+    since converting their 18 numpy scalars is most of the filling.
 
     Parameters
     ----------
@@ -75,6 +80,9 @@ class OutputMessages:
     def __init__(self, frame_id):
         self.wrench = WrenchStamped()
         self.wrench.header.frame_id = frame_id
+        self._stamp = self.wrench.header.stamp
+        self._force = self.wrench.wrench.force
+        self._torque = self.wrench.wrench.torque
         self.patch_edges = Float64MultiArray(layout=labeled_layout(PATCH_FIELDS))
         self.tire_state = Float64MultiArray(layout=labeled_layout(STATE_FIELDS))
 
@@ -96,14 +104,25 @@ class OutputMessages:
             Node-level flags (e.g. STALE_INPUT) added to the lookup's.
 
         """
-        sign = rotation_sign(result)
-        wrench = self.wrench
-        wrench.header.stamp = stamp
-        wrench.wrench.force.x = -sign * float(result['drag_N'])
-        wrench.wrench.force.y = 0.0
-        wrench.wrench.force.z = float(result['load_N'])
-        wrench.wrench.torque.x = 0.0
-        wrench.wrench.torque.y = -sign * float(result['moment_Nm'])
-        wrench.wrench.torque.z = 0.0
+        self.fill_wrench(result, stamp.sec, stamp.nanosec)
+        self.fill_arrays(result, extra_flags)
+
+    def fill_wrench(self, result, sec, nanosec):
+        """Fill ``tire_wrench`` from ``result``, stamped ``sec``, ``nanosec``."""
+        stamp = self._stamp
+        stamp.sec = sec
+        stamp.nanosec = nanosec
+        force = self._force
+        torque = self._torque
+        if int(result['flags']) & _REVERSED:
+            force.x = float(result['drag_N'])
+            torque.y = float(result['moment_Nm'])
+        else:
+            force.x = -float(result['drag_N'])
+            torque.y = -float(result['moment_Nm'])
+        force.z = float(result['load_N'])
+
+    def fill_arrays(self, result, extra_flags=0):
+        """Fill ``patch_edges`` and ``tire_state`` from ``result`` (flags OR ``extra_flags``)."""
         self.patch_edges.data = patch_values(result)
         self.tire_state.data = state_values(result, extra_flags)

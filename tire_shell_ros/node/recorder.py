@@ -86,13 +86,22 @@ class Recorder:
 
     def write(self, topic, msg, log_time_ns):
         """Serialize and append ``msg`` on ``topic`` at ``log_time_ns`` [ns]; never raises."""
+        if self.active:
+            self.write_serialized(topic, ros_type_name(msg), serialize_message(msg), log_time_ns)
+
+    def write_serialized(self, topic, type_name, data, log_time_ns):
+        """
+        Append CDR bytes ``data`` of type ``type_name`` on ``topic``; never raises.
+
+        What the node received, byte for byte (its inputs come in serialized).
+        """
         if not self.active:
             return
         try:
             if topic not in self._topics:
-                self._writer.add_topic(topic, ros_type_name(msg))
+                self._writer.add_topic(topic, type_name)
                 self._topics.add(topic)
-            self._writer.write(topic, serialize_message(msg), log_time_ns=int(log_time_ns))
+            self._writer.write(topic, data, log_time_ns=int(log_time_ns))
             self.count += 1
         except (BagError, OSError) as exc:
             self.error = f'{exc}'

@@ -9,6 +9,7 @@ outside the table are clamped and flagged (WARN).
 """
 
 import functools
+import gc
 import math
 import sys
 import threading
@@ -28,15 +29,16 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.time import Time as RosTime
+from rclpy.serialization import deserialize_message
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from tire_shell_ros.model.flags import Flag, flag_names
-from tire_shell_ros.node import diagnostics, parameters
+from tire_shell_ros.node import cdr_in, diagnostics, parameters
 from tire_shell_ros.node.diagnostics import ERROR, OK, WARN
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
-from tire_shell_ros.node.recorder import Recorder, unique_bag_path
+from tire_shell_ros.node.recorder import Recorder, ros_type_name, unique_bag_path
 
 NODE_NAME = 'tire_shell_node'
 _OUT_OF_TABLE = int(Flag.OUT_OF_TABLE)
@@ -46,6 +48,26 @@ _CARE_FLAGS = int(Flag.NO_CONTACT | Flag.PAST_CRITICAL_SPEED | Flag.NEAR_CRITICA
                   | Flag.WEAK_WAVE_DECAY | Flag.SHELL_UNSTABLE | Flag.EDGE_NOT_FOUND)
 # The fastest a change of state re-publishes /diagnostics [s]; the timer catches the rest.
 _MIN_CHANGE_INTERVAL_S = 0.1
+_FLOAT64_TYPE = 'std_msgs/msg/Float64'
+_JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+
+
+@functools.lru_cache(maxsize=64)
+def _model_flags_text(flags):
+    """Return the WARN text for model flags ``flags`` (built once per combination)."""
+    return ('model flags: ' + ', '.join(flag_names(flags))
+            + ' (estimate published; see the flags field of tire_state)')
+
+
+def _out_of_table_text(table):
+    """Return the WARN text for a clamped input: the table's ranges."""
+    low_o, high_o = table.omega_range
+    low_h, high_h = table.deflection_range
+    low_p, high_p = table.pressure_range
+    return ('input outside the table, clamped (flag out_of_table): table '
+            f'covers Ω {low_o:g}..{high_o:g} rad/s, H {low_h:g}..{high_h:g} m, '
+            f'p0 {low_p:g}..{high_p:g} Pa; build a wider table '
+            '(tire-shell build-table) if this is normal operation')
 
 
 class StartupError(Exception):
@@ -97,7 +119,7 @@ def guarded(role):
 
 
 class _Input:
-    """The latest value of one input: value, receipt time on the node clock, stamp."""
+    """The latest value of one input: value, receipt time on the node clock, (sec, nanosec)."""
 
     __slots__ = ('value', 'received_ns', 'stamp', 'count')
 
@@ -181,16 +203,20 @@ class TireShellNode(Node):
         self.patch_pub = self.create_publisher(Float64MultiArray, 'patch_edges', qos)
         self.state_pub = self.create_publisher(Float64MultiArray, 'tire_state', qos)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Inputs arrive as CDR bytes (raw): reading the values out of them costs a tenth of
+        # what rclpy's conversion to message objects does (cdr_in); the on_* methods below
+        # take message objects and are the same logic.
+        self._joint_key = config.wheel_joint.encode()
         if config.wheel_speed_source == 'joint_state':
             self.speed_sub = self.create_subscription(
-                JointState, config.joint_state_topic, self.on_joint_state, qos)
+                JointState, config.joint_state_topic, self.on_joint_state_cdr, qos, raw=True)
         else:
             self.speed_sub = self.create_subscription(
-                Float64, 'wheel_speed', self.on_wheel_speed, qos)
+                Float64, 'wheel_speed', self.on_wheel_speed_cdr, qos, raw=True)
         self.deflection_sub = self.create_subscription(
-            Float64, 'deflection', self.on_deflection, qos)
+            Float64, 'deflection', self.on_deflection_cdr, qos, raw=True)
         self.pressure_sub = self.create_subscription(
-            Float64, 'inflation_pressure', self.on_inflation_pressure, qos)
+            Float64, 'inflation_pressure', self.on_inflation_pressure_cdr, qos, raw=True)
 
         # Resolved names, looked up once: rclpy's topic_name property calls into rcl each time.
         self.topics = {'wheel_speed': self.speed_sub.topic_name,
@@ -202,6 +228,8 @@ class TireShellNode(Node):
         self.status_name = f'{NODE_NAME}: {self.get_fully_qualified_name()}'
         self._last_status = None
         self._last_status_wall = 0.0
+        self._checked_version = None
+        self._range_text = (None, '')
         self._last_periodic_wall = 0.0
         # The steady clock keeps /diagnostics alive while a simulation is paused or before its
         # first /clock message.
@@ -265,6 +293,8 @@ class TireShellNode(Node):
         self._config = new
         if new.frame_id != old.frame_id:
             self.outputs.set_frame_id(new.frame_id)
+        if new.wheel_joint != old.wheel_joint:
+            self._joint_key = new.wheel_joint.encode()
         if (new.publish_mode, new.publish_rate) != (old.publish_mode, old.publish_rate):
             self._apply_publish_mode(new)
         if (new.tire, new.loss_law, new.table_path) != (old.tire, old.loss_law,
@@ -322,10 +352,17 @@ class TireShellNode(Node):
                 self.get_logger().info(f'recorded {recorder.count} messages to {recorder.path}')
 
     def _record(self, topic, msg, now_ns):
+        self._record_cdr(topic, ros_type_name(msg), msg, now_ns)
+
+    def _record_cdr(self, topic, type_name, data, now_ns):
+        """Record ``data`` (CDR bytes, or a message object to serialize) on ``topic``."""
         recorder = self.recorder
         if recorder is None:
             return
-        recorder.write(topic, msg, now_ns)
+        if isinstance(data, bytes):
+            recorder.write_serialized(topic, type_name, data, now_ns)
+        else:
+            recorder.write(topic, data, now_ns)
         if recorder.error is not None and self.health.level_of('recording') == OK:
             self.health.set('recording', WARN,
                             f'recording to {recorder.path} failed: {recorder.error}; outputs '
@@ -336,10 +373,6 @@ class TireShellNode(Node):
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
 
-    @property
-    def _clock_type(self):
-        return self.get_clock().clock_type
-
     @guarded('wheel_speed')
     def on_wheel_speed(self, msg):
         """Take a wheel speed Ω [rad/s] (std_msgs/Float64); publish in mode on_input."""
@@ -348,12 +381,40 @@ class TireShellNode(Node):
             self._record(self.topics['wheel_speed'], msg, now_ns)
         self._take_speed(msg.data, now_ns, None)
 
+    @guarded('wheel_speed')
+    def on_wheel_speed_cdr(self, data):
+        """``on_wheel_speed`` for the serialized message (what the subscription delivers)."""
+        now_ns = self._now_ns()
+        if self.recorder is not None:
+            self._record_cdr(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
+        value = cdr_in.float64(data)
+        if value is None:
+            value = deserialize_message(data, Float64).data
+        self._take_speed(value, now_ns, None)
+
     @guarded('joint_state')
     def on_joint_state(self, msg):
         """Take the wheel joint's velocity [rad/s] from a JointState, keeping its stamp."""
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record(self.topics['wheel_speed'], msg, now_ns)
+        self._take_joint_state(msg, now_ns)
+
+    @guarded('joint_state')
+    def on_joint_state_cdr(self, data):
+        """``on_joint_state`` for the serialized message (what the subscription delivers)."""
+        now_ns = self._now_ns()
+        if self.recorder is not None:
+            self._record_cdr(self.topics['wheel_speed'], _JOINT_STATE_TYPE, data, now_ns)
+        found = cdr_in.joint_velocity(data, self._joint_key)
+        if found is None:
+            # Big endian, or no velocity for the joint: the object path says what is wrong.
+            self._take_joint_state(deserialize_message(data, JointState), now_ns)
+            return
+        sec, nanosec, velocity = found
+        self._take_speed(velocity, now_ns, (sec, nanosec) if sec or nanosec else None)
+
+    def _take_joint_state(self, msg, now_ns):
         joint = self._config.wheel_joint
         try:
             index = msg.name.index(joint)
@@ -367,9 +428,8 @@ class TireShellNode(Node):
             self.publish_diagnostics()
             return
         stamp = msg.header.stamp
-        if stamp.sec == 0 and stamp.nanosec == 0:
-            stamp = None
-        self._take_speed(velocity, now_ns, stamp)
+        self._take_speed(velocity, now_ns, (stamp.sec, stamp.nanosec)
+                         if stamp.sec or stamp.nanosec else None)
 
     def _take_speed(self, value, now_ns, stamp):
         self.inputs['wheel_speed'].update(float(value), now_ns, stamp)
@@ -384,6 +444,17 @@ class TireShellNode(Node):
             self._record(self.topics['deflection'], msg, now_ns)
         self.inputs['deflection'].update(float(msg.data), now_ns)
 
+    @guarded('deflection')
+    def on_deflection_cdr(self, data):
+        """``on_deflection`` for the serialized message (what the subscription delivers)."""
+        now_ns = self._now_ns()
+        if self.recorder is not None:
+            self._record_cdr(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
+        value = cdr_in.float64(data)
+        if value is None:
+            value = deserialize_message(data, Float64).data
+        self.inputs['deflection'].update(value, now_ns)
+
     @guarded('inflation_pressure')
     def on_inflation_pressure(self, msg):
         """Take an inflation pressure p0 [Pa]; it replaces the parameter while fresh."""
@@ -391,6 +462,17 @@ class TireShellNode(Node):
         if self.recorder is not None:
             self._record(self.topics['inflation_pressure'], msg, now_ns)
         self.inputs['inflation_pressure'].update(float(msg.data), now_ns)
+
+    @guarded('inflation_pressure')
+    def on_inflation_pressure_cdr(self, data):
+        """``on_inflation_pressure`` for the serialized message."""
+        now_ns = self._now_ns()
+        if self.recorder is not None:
+            self._record_cdr(self.topics['inflation_pressure'], _FLOAT64_TYPE, data, now_ns)
+        value = cdr_in.float64(data)
+        if value is None:
+            value = deserialize_message(data, Float64).data
+        self.inputs['inflation_pressure'].update(value, now_ns)
 
     @guarded('publish_timer')
     def on_publish_timer(self):
@@ -410,8 +492,7 @@ class TireShellNode(Node):
             self.health.set(name, ERROR, f'{topic} is {value}: no output until a finite value '
                             'arrives; fix its publisher')
             return None
-        age_s = entry.age_s(now_ns)
-        if age_s > self._config.stale_timeout:
+        if (now_ns - entry.received_ns) * 1e-9 > self._config.stale_timeout:
             # No age in the text: a changing message would re-publish /diagnostics each time.
             self.health.set(name, ERROR, f'{topic} is stale (older than stale_timeout '
                             f'{self._config.stale_timeout:g} s): no output until it is '
@@ -431,8 +512,7 @@ class TireShellNode(Node):
             return self._config.inflation_pressure, 0
         value = entry.value
         topic = self.topics['inflation_pressure']
-        age_s = entry.age_s(now_ns)
-        if age_s > self._config.stale_timeout:
+        if (now_ns - entry.received_ns) * 1e-9 > self._config.stale_timeout:
             self.health.set('inflation_pressure', WARN,
                             f'{topic} is stale (older than stale_timeout): using the parameter '
                             f'inflation_pressure {self._config.inflation_pressure:g} Pa, '
@@ -462,50 +542,49 @@ class TireShellNode(Node):
                             f'{deflection:g} m, p0 {pressure:g} Pa ({", ".join(bad)} undefined; '
                             f'flags: {", ".join(flag_names(flags)) or "none"}): no output')
             return None
+        health = self.health
         if flags & _OUT_OF_TABLE:
-            low_o, high_o = table.omega_range
-            low_h, high_h = table.deflection_range
-            low_p, high_p = table.pressure_range
-            self.health.set('table_range', WARN,
-                            'input outside the table, clamped (flag out_of_table): table '
-                            f'covers Ω {low_o:g}..{high_o:g} rad/s, H {low_h:g}..{high_h:g} m, '
-                            f'p0 {low_p:g}..{high_p:g} Pa; build a wider table '
-                            '(tire-shell build-table) if this is normal operation')
+            if self._range_text[0] is not table:
+                self._range_text = (table, _out_of_table_text(table))
+            health.set('table_range', WARN, self._range_text[1])
         else:
-            self.health.clear('table_range')
+            health.clear('table_range')
         if flags & _CARE_FLAGS:
-            self.health.set('model', WARN, 'model flags: '
-                            + ', '.join(flag_names(flags & _CARE_FLAGS))
-                            + ' (estimate published; see the flags field of tire_state)')
+            health.set('model', WARN, _model_flags_text(flags & _CARE_FLAGS))
         else:
-            self.health.clear('model')
+            health.clear('model')
         return result, extra
 
     def _evaluate_and_publish(self, now_ns, stamp):
+        """Evaluate; publish (and record) the outputs; ``stamp`` (sec, nanosec) or None."""
         evaluated = self.evaluate(now_ns)
         if evaluated is None:
             self.rejected += 1
             self.publish_diagnostics()
             return
         result, extra = evaluated
-        if stamp is None:
-            stamp = RosTime(nanoseconds=now_ns, clock_type=self._clock_type).to_msg()
+        # The node clock's time at the input's arrival, as rclpy's Time.to_msg() splits it.
+        sec, nanosec = stamp if stamp is not None else divmod(now_ns, 1_000_000_000)
         outputs = self.outputs
-        outputs.fill(result, stamp, extra)
+        outputs.fill_wrench(result, sec, nanosec)
         # An output nobody subscribes to is not serialized (counts refresh at 10 Hz).
-        subscribed = self._subscribed
-        if subscribed[0]:
+        wrench, patch, state = self._subscribed
+        recorder = self.recorder
+        if patch or state or recorder is not None:
+            outputs.fill_arrays(result, extra)
+        if wrench:
             self.wrench_pub.publish(outputs.wrench)
-        if subscribed[1]:
+        if patch:
             self.patch_pub.publish(outputs.patch_edges)
-        if subscribed[2]:
+        if state:
             self.state_pub.publish(outputs.tire_state)
         self.published += 1
         self.last_result = result
-        if self.recorder is not None:
-            self._record(self.topics['tire_wrench'], outputs.wrench, now_ns)
-            self._record(self.topics['patch_edges'], outputs.patch_edges, now_ns)
-            self._record(self.topics['tire_state'], outputs.tire_state, now_ns)
+        if recorder is not None:
+            topics = self.topics
+            self._record(topics['tire_wrench'], outputs.wrench, now_ns)
+            self._record(topics['patch_edges'], outputs.patch_edges, now_ns)
+            self._record(topics['tire_state'], outputs.tire_state, now_ns)
         self.publish_diagnostics()
 
     # ------------------------------------------------------------ diagnostics
@@ -546,12 +625,19 @@ class TireShellNode(Node):
 
     def publish_diagnostics(self, force=False):
         """Publish /diagnostics if the status changed (at most every 0.1 s) or ``force``."""
+        version = self.health.version
+        if not force and version == self._checked_version:
+            return  # no condition changed since the status was last looked at
         level, message = self.health.summary()
         now_wall = time.monotonic()
         changed = (level, message) != self._last_status
         if not force:
-            if not changed or now_wall - self._last_status_wall < _MIN_CHANGE_INTERVAL_S:
+            if not changed:
+                self._checked_version = version
                 return
+            if now_wall - self._last_status_wall < _MIN_CHANGE_INTERVAL_S:
+                return  # too soon: looked at again on the next call or by the timer
+        self._checked_version = version
         self._last_status = (level, message)
         self._last_status_wall = now_wall
         self.diagnostics_pub.publish(diagnostics.status_array(
@@ -598,30 +684,62 @@ def spin(executor, name):
     """
     Spin until shutdown.
 
-    ``EventsExecutor.spin()`` in rclpy 7.1.6 never runs a callback here and ignores SIGINT, so
-    the events executor is spun with ``spin_once``, which works and still returns on shutdown.
+    ``EventsExecutor.spin()`` in rclpy 7.1.6 never runs a callback here and ignores SIGINT.
+    ``spin_until_future_complete`` works, and keeps the dispatch loop in C++ (a ``spin_once``
+    loop returns to Python for every message: a quarter more CPU per message), so the events
+    executor spins until a future that the context's shutdown (Ctrl-C, SIGTERM) completes.
     """
     if name == 'events':
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
+        stopped = Future()
+        context = rclpy.get_default_context()   # make_executor's
+        context.on_shutdown(lambda: stopped.done() or stopped.set_result(True))
+        while rclpy.ok(context=context) and not stopped.done():
+            executor.spin_until_future_complete(stopped, timeout_sec=1.0)
     else:
         executor.spin()
 
 
-def main(args=None):
-    """Entry point of the ``tire_shell_node`` console script (``--ros-args`` welcome)."""
+def run_nodes(create, args=None, label=NODE_NAME):
+    """
+    Initialize rclpy, create the nodes, spin them on one executor until shutdown, clean up.
+
+    Parameters
+    ----------
+    create : callable
+        ``create(nodes)`` appends each node to the list ``nodes`` as it is created (so the ones
+        made before a failure are destroyed too); the first node's ``executor`` parameter
+        picks the executor.
+    args : list of str, optional
+        Command line for ``rclpy.init`` (``--ros-args`` welcome).
+    label : str
+        Program name for the one-line start-up errors.
+
+    Returns
+    -------
+    int
+        0, or 2 after a start-up error (printed as one line, no traceback).
+
+    """
     try:
         rclpy.init(args=args)
     except Exception as exc:  # noqa: BLE001 - rcl's RCLError: e.g. a params file YAML error
-        print(f'{NODE_NAME}: cannot start: {exc}', file=sys.stderr)
+        print(f'{label}: cannot start: {exc}', file=sys.stderr)
         return 2
-    node = None
+    nodes = []
     code = 0
     try:
-        node = TireShellNode()
-        executor = make_executor(node.executor_name)
-        executor.add_node(node)
-        spin(executor, node.executor_name)
+        create(nodes)
+        name = nodes[0].executor_name
+        for node in nodes[1:]:
+            if node.executor_name != name:
+                node.get_logger().warning(
+                    f'executor {node.executor_name!r} ignored: this process spins all its '
+                    f"wheels with the first one's ({name!r})")
+        executor = make_executor(name)
+        for node in nodes:
+            executor.add_node(node)
+        settle_garbage_collector()
+        spin(executor, name)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
@@ -630,13 +748,30 @@ def main(args=None):
         if rclpy.ok():
             raise
     except StartupError as exc:
-        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
+        print(f'{label}: {exc}', file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def settle_garbage_collector():
+    """
+    Keep the cyclic garbage collector out of the 1 kHz path once start-up is done.
+
+    Everything built so far (modules, the table, the nodes) is moved to the permanent
+    generation, so no collection walks it again; the hot path allocates no reference cycles,
+    so collections after this are rare and short.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+def main(args=None):
+    """Entry point of the ``tire_shell_node`` console script (``--ros-args`` welcome)."""
+    return run_nodes(lambda nodes: nodes.append(TireShellNode()), args)
 
 
 if __name__ == '__main__':
