@@ -39,6 +39,7 @@ setup(
         'console_scripts': [
             'tire-shell = tire_shell_ros.cli.main:main',
             'tire_shell_node = tire_shell_ros.node.tire_shell_node:main',
+            'tire_shell_wheels = tire_shell_ros.node.wheels:main',
             'tire_shell_record = tire_shell_ros.ros.record:main',
             'tire_shell_play = tire_shell_ros.ros.play:main',
             'tire_shell_monitor = tire_shell_ros.ros.monitor:main',

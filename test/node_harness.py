@@ -37,14 +37,14 @@ def ros_env(extra=None):
     return env
 
 
-def node_script():
-    """Return the installed ``tire_shell_node`` console script next to this interpreter."""
-    candidate = pathlib.Path(sys.executable).parent / 'tire_shell_node'
+def node_script(name='tire_shell_node'):
+    """Return the installed console script ``name`` next to this interpreter."""
+    candidate = pathlib.Path(sys.executable).parent / name
     if candidate.exists():
         return str(candidate)
-    found = shutil.which('tire_shell_node')
+    found = shutil.which(name)
     if not found:
-        raise FileNotFoundError('tire_shell_node is not installed (pip install -e .)')
+        raise FileNotFoundError(f'{name} is not installed (pip install -e .)')
     return found
 
 
@@ -69,13 +69,18 @@ class NodeProcess:
         Extra environment variables.
     preexec_fn : callable, optional
         Run in the child before exec (e.g. resource limits).
+    executable : str
+        Console script to run (``tire_shell_wheels`` for several wheels in one process).
+    arguments : list of str
+        Its arguments before ``--ros-args``.
 
     """
 
-    def __init__(self, ros_args, log_path, env=None, preexec_fn=None, cwd=None):
+    def __init__(self, ros_args, log_path, env=None, preexec_fn=None, cwd=None,
+                 executable='tire_shell_node', arguments=()):
         self.log_path = pathlib.Path(log_path)
         self._log = open(self.log_path, 'wb')
-        self.command = [node_script(), '--ros-args', *ros_args]
+        self.command = [node_script(executable), *arguments, '--ros-args', *ros_args]
         self.process = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
                                         env=ros_env(env), preexec_fn=preexec_fn, cwd=cwd)
 
@@ -143,20 +148,36 @@ def load_launch_module():
 
 def launch_wheels(params_file, log_dir, extra_params=None, env=None, wheels=None):
     """
-    Start the launch file's four wheels from ``params_file``; return {wheel: NodeProcess}.
+    Start the launch file's four wheels, one process each; return {wheel: NodeProcess}.
 
-    ``extra_params`` (dict) are appended as one more ``/**`` params file, as a launch
-    ``parameters=[params_file, {...}]`` would. ``wheels`` picks a subset of the launch file's.
+    The launch file's ``mode:=per_wheel``. ``extra_params`` (dict) are appended as one more
+    ``/**`` params file, as a launch ``parameters=[params_file, {...}]`` would. ``wheels``
+    picks a subset of the launch file's.
+    """
+    return launch_processes(params_file, log_dir, 'per_wheel', extra_params, env, wheels)
+
+
+def launch_processes(params_file, log_dir, mode=None, extra_params=None, env=None, wheels=None):
+    """
+    Start the launch file's wheels in its ``mode``; return {process label: NodeProcess}.
+
+    ``mode`` is ``per_wheel`` (labels: the wheels) or ``one_process`` (one label,
+    ``wheels``, for the ``tire_shell_wheels`` process); None: the launch file's default.
+    Each process gets ``settings['wheels']`` as attribute ``wheels``.
     """
     module = load_launch_module()
     extra_file = write_params_file(log_dir, extra_params) if extra_params else None
     processes = {}
-    for settings in module.wheel_node_settings(str(params_file), wheels or module.WHEELS):
+    for settings in module.process_settings(str(params_file), wheels or module.WHEELS,
+                                            mode or module.DEFAULT_MODE):
         args = module.ros_arguments(settings)
         if extra_file is not None:
             args += ['--params-file', str(extra_file)]
-        log = pathlib.Path(log_dir) / f'wheel_{settings["namespace"]}.log'
-        processes[settings['namespace']] = NodeProcess(args[1:], log, env=env)
+        log = pathlib.Path(log_dir) / f'wheel_{settings["label"]}.log'
+        process = NodeProcess(args[1:], log, env=env, executable=settings['executable'],
+                              arguments=settings['arguments'])
+        process.wheels = settings['wheels']
+        processes[settings['label']] = process
     return processes
 
 

@@ -17,8 +17,8 @@ import tire_shell_ros
 from tire_shell_ros import paths
 
 PACKAGE = 'tire_shell_ros'
-CONSOLE_SCRIPTS = ('tire-shell', 'tire_shell_node', 'tire_shell_record', 'tire_shell_play',
-                   'tire_shell_monitor')
+CONSOLE_SCRIPTS = ('tire-shell', 'tire_shell_node', 'tire_shell_wheels', 'tire_shell_record',
+                   'tire_shell_play', 'tire_shell_monitor')
 
 
 def _package_dir():
