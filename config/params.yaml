@@ -1,5 +1,6 @@
-# Parameters of tire_shell_node (see docs/readme_node.md). `/**` applies to every node that
-# reads this file; the per-wheel sections below override it for /<wheel>/tire_shell_node.
+# Parameters of tire_shell_node (README: "The ROS 2 node"). `/**` applies to every node that
+# reads this file; the per-wheel sections below override it for /<wheel>/tire_shell_node, in
+# one process per wheel and in tire_shell_wheels (all wheels in one process) alike.
 # Types matter: a double needs a decimal point (165474.0, not 165474).
 /**:
   ros__parameters:
@@ -37,6 +38,7 @@
     joint_state_topic: 'joint_states'
     # Executor: events (rclpy.experimental.EventsExecutor; 4 wheels x 1 kHz without drops in the
     # soak, bench/soak.py) | single_threaded (rclpy's default; drops at that rate here).
+    # tire_shell_wheels spins all its wheels with the first wheel's.
     executor: 'events'
     # Period of the /diagnostics status [s].
     diagnostics_period: 1.0
