@@ -28,10 +28,10 @@ LAUNCH_FILE = 'tire_shell.launch.py'
 
 
 def ros_env(extra=None):
-    """Return a child environment: loopback DDS, this process's ROS_DOMAIN_ID (11 if unset)."""
+    """Return a child environment: loopback DDS, this process's ROS_DOMAIN_ID (42 if unset)."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_DOMAIN_ID'] = os.environ.get('ROS_DOMAIN_ID', '11')
+    env['ROS_DOMAIN_ID'] = os.environ.get('ROS_DOMAIN_ID', '42')
     env['PYTHONUNBUFFERED'] = '1'
     env.update(extra or {})
     return env
