@@ -2,8 +2,8 @@
 The demo: the sample drive replayed through four nodes, recorded, summarized and plotted.
 
 1. build (or load from the cache) the default lookup table;
-2. start the four wheels the way ``launch/tire_shell.launch.py`` does (its
-   ``wheel_node_settings``), on simulated time;
+2. start the four wheels the way ``launch/tire_shell.launch.py`` does in its default mode (its
+   ``process_settings``: one ``tire_shell_wheels`` process), on simulated time;
 3. start ``tire_shell_record`` on every input and output topic;
 4. replay ``bags/sample_drive`` with ``tire_shell_play --clock``;
 5. stop everything with SIGINT (bags are finished on the way out);
@@ -210,16 +210,18 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         input_count = reader.message_count
     children = []
     try:
-        for settings in launch.wheel_node_settings(str(params_file), wheels):
-            args = launch.ros_arguments(settings) + ['--params-file', str(extra)]
-            children.append(Child(f'node_{settings["namespace"]}',
+        # As the launch file starts them in its default mode (one process for all wheels).
+        processes = launch.process_settings(str(params_file), wheels)
+        for settings in processes:
+            args = launch.command_arguments(settings) + ['--params-file', str(extra)]
+            children.append(Child(f'node_{settings["label"]}',
                                   [script(settings['executable'])] + args, run_dir))
         outputs = [f'/{w}/{leaf}' for w in wheels for leaf in OUTPUTS]
         if not _wait_for_graph(outputs, 60.0):
             raise DemoError('the nodes did not come up in 60 s; logs: '
                             + ', '.join(str(c.log_path) for c in children))
-        say(f'2/6 started {len(wheels)} tire_shell_node wheels ({", ".join(wheels)}), '
-            'use_sim_time')
+        say(f'2/6 started {len(wheels)} tire_shell_node wheels ({", ".join(wheels)}) in '
+            f'{len(processes)} process(es), use_sim_time')
         recorded = run_dir / 'replay'
         topics = [f'/{w}/{leaf}' for w in wheels for leaf in INPUTS + OUTPUTS] + [
             '/diagnostics']
@@ -233,7 +235,10 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         say(f'3/6 recording {len(topics)} topics to {recorded}')
         player = Child('play', [script('tire_shell_play'), str(bag), '--clock',
                                 '--rate', f'{rate:g}', '--wait-for-subscribers', '60',
-                                '--delay', '1.0'], run_dir)
+                                # Its own writers must have matched both readers (node and
+                                # recorder), not just the first to answer; then a second for
+                                # the readers' side of the match.
+                                '--min-subscribers', '2', '--delay', '1.0'], run_dir)
         say(f'4/6 replaying {bag.name} ({input_count} messages) at {rate:g}x ...')
         start = time.perf_counter()
         code = player.process.wait()

@@ -40,6 +40,9 @@ def build_parser():
                         help='wait S seconds after creating the publishers')
     parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                         help='wait up to S seconds until every topic has a subscriber')
+    parser.add_argument('--min-subscribers', type=int, default=1, metavar='N',
+                        help='with --wait-for-subscribers: wait for N matched subscribers on '
+                             'every topic (e.g. a node and a recorder: 2; default 1)')
     parser.add_argument('--qos-depth', type=int, default=1000, help='publisher queue depth')
     return parser
 
@@ -105,11 +108,11 @@ class Player:
             self.clock_publisher = node.create_publisher(Clock, '/clock', 10)
             self._clock_msg = Clock()
 
-    def wait_for_subscribers(self, timeout_s):
-        """Wait until every publisher has a subscriber (or the timeout); True if all do."""
+    def wait_for_subscribers(self, timeout_s, count=1):
+        """Wait until every publisher has ``count`` matched subscribers (or the timeout)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
+            if all(p.get_subscription_count() >= count for p in self.publishers.values()):
                 return True
             time.sleep(0.02)
         return False
@@ -192,7 +195,7 @@ def main(argv=None):
             code = 2
         else:
             if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
-                    args.wait_for_subscribers):
+                    args.wait_for_subscribers, max(args.min_subscribers, 1)):
                 print('tire_shell_play: note: not every topic has a subscriber; playing anyway',
                       file=sys.stderr)
             if args.delay > 0:
