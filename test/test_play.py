@@ -204,3 +204,22 @@ def test_play_bad_arguments(venv_bin, ros_env, tmp_path):
     assert result.returncode == 2 and 'nope' in result.stderr
     result = play(venv_bin, ros_env, tmp_path, '--remap', 'broken')
     assert result.returncode == 2 and 'OLD:=NEW' in result.stderr
+
+
+def test_play_waits_for_the_number_of_subscribers_asked_for(listener, small_bag, venv_bin,
+                                                             ros_env):
+    """One subscriber each: --min-subscribers 1 starts at once, 2 waits out its timeout."""
+    from std_msgs.msg import Float64
+    listener.listen('/play/a', Float64)
+    listener.listen('/play/b', Float64)
+    result = play(venv_bin, ros_env, small_bag, '--rate', '20', '--wait-for-subscribers', '10',
+                  '--min-subscribers', '1')
+    assert result.returncode == 0, result.stderr
+    assert 'not every topic has a subscriber' not in result.stderr
+    start = time.monotonic()
+    result = play(venv_bin, ros_env, small_bag, '--rate', '20', '--wait-for-subscribers', '3',
+                  '--min-subscribers', '2')
+    assert result.returncode == 0, result.stderr
+    assert 'not every topic has a subscriber; playing anyway' in result.stderr
+    assert time.monotonic() - start > 3.0                # it waited the whole timeout
+    assert listener.wait_for('/play/a', 400) == 400      # both plays arrived in full
