@@ -68,7 +68,7 @@ def parse_row(text):
 def _qos(reliability):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     # The same depth as the nodes' (config/params.yaml qos_depth).
-    return QoSProfile(depth=100, reliability=(
+    return QoSProfile(depth=1000, reliability=(
         ReliabilityPolicy.BEST_EFFORT if reliability == 'best_effort'
         else ReliabilityPolicy.RELIABLE))
 

@@ -21,9 +21,9 @@
     publish_rate: 100.0
     # An input older than this [s] is stale: outputs stop (ERROR) until it is fresh.
     stale_timeout: 0.5
-    # History depth of every input and output topic (fixed at start-up); 100 keeps 0.1 s of
-    # 1 kHz input through a scheduling hiccup.
-    qos_depth: 100
+    # History depth of every input and output topic (fixed at start-up); 1000 keeps a second of
+    # 1 kHz input through a stall (100 dropped inputs in a ~100 ms stall on a shared machine).
+    qos_depth: 1000
     # reliable | best_effort (best_effort inputs also accept best-effort publishers).
     qos_reliability: 'reliable'
     # Record inputs and outputs to an MCAP bag (rosbag2 layout).

@@ -70,8 +70,9 @@ SPECS = (
     Spec('stale_timeout', 0.5,
          'An input older than this [s] (node clock) is stale: no output until it is fresh.',
          low=0.001, high=3600.0),
-    # 100: a tenth of a second of 1 kHz input survives a scheduling hiccup without a drop.
-    Spec('qos_depth', 100, 'History depth of every input and output topic.', low=1,
+    # 1000: a second of 1 kHz input survives a stall without a drop (stalls of ~100 ms from other
+    # work happen on a shared 2-core machine); the queue only fills while the node is behind.
+    Spec('qos_depth', 1000, 'History depth of every input and output topic.', low=1,
          high=10000, read_only=True),
     Spec('qos_reliability', 'reliable',
          'Reliability of the inputs and outputs; best_effort inputs accept every publisher.',
