@@ -101,3 +101,18 @@ def test_two_threads_looking_up_large_batches_at_once(table):
     assert len(results) == 15
     for r in results:
         np.testing.assert_array_equal(r, expected)
+
+
+def test_structural_scalar_path_equals_its_batch_path():
+    """SidedTable's one-point path (two side parts, combined) against its batch path."""
+    table = build_table(load_tire('belted_7.50x14'), 'structural', GridSpec())
+    rng = np.random.default_rng(6)
+    om = np.r_[0.0, rng.uniform(*table.omega_range, 300)]      # Ω = 0: the rest part
+    H = rng.uniform(*table.deflection_range, om.size)
+    p = rng.uniform(*table.pressure_range, om.size)
+    batch = table.lookup(om, H, p)
+    for k in range(om.size):
+        one = table.lookup(float(om[k]), float(H[k]), float(p[k]))
+        for name, value in one.items():
+            np.testing.assert_allclose(value, batch[name][k], rtol=1e-14, atol=0.0,
+                                       err_msg=name)

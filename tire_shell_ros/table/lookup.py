@@ -140,23 +140,36 @@ class TireTable:
             return self._invalid_scalar(omega, deflection, pressure)
         part, omega, deflection, pressure, flags = self._clamp_scalar(
             omega, deflection, pressure)
+        row, cell_flags = self._scalar_row(part, omega, deflection, pressure)
+        return self._scalar_result(row, omega, deflection, pressure, flags | cell_flags)
+
+    def _scalar_row(self, part, omega, deflection, pressure):
+        """Return the stored fields and cell flags at one clamped, valid point of ``part``."""
+        return self._point(part, omega, deflection, pressure)
+
+    def _point(self, part, omega, deflection, pressure):
+        """One part at one clamped point: (fields row, p0-scaled fields multiplied back, flags)."""
         if kernels.KERNEL is not None:
+            # Fresh buffers each call: a table may be shared by threads (a node's reload).
             row = np.empty((1, len(self.fields)))
             cell = np.empty(1, dtype=np.int64)
             kernels.run(part, self._scaled, np.array((omega,)), np.array((deflection,)),
                         np.array((pressure,)), row, cell)
-            row, cell_flags = row[0], int(cell[0])
-        else:
-            row, cell_flags = part.point(omega, deflection, pressure)
-            for k in self._scaled_list:
-                row[k] *= pressure
+            return row[0], int(cell[0])
+        row, cell = part.point(omega, deflection, pressure)
+        row = np.array(row, dtype=float)
+        row[self._scaled_index] *= pressure
+        return row, int(cell)
+
+    def _scalar_result(self, row, omega, deflection, pressure, flags):
+        """Return the lookup dict of one point: interpolated ``row`` plus the exact fields."""
         out = dict(zip(self.fields, row))
         out['omega_rad_s'] = np.float64(omega)
         out['speed_mps'] = np.float64(omega * self.a0)
         out['deflection_m'] = np.float64(deflection)
         out['pressure_Pa'] = np.float64(pressure)
         out['theta0'] = np.float64(math.acos(1.0 - deflection / self.a0))
-        out['flags'] = np.int64(flags | cell_flags)
+        out['flags'] = np.int64(flags)
         return out
 
     def _invalid_scalar(self, omega, deflection, pressure):

@@ -16,7 +16,6 @@ drag) and takes everything else from the forward part. At Ω = 0 exactly the str
 no loss: the two-sided ``rest`` part answers, as in ``TireTable``.
 """
 
-import math
 
 import numpy as np
 
@@ -106,14 +105,10 @@ class SidedTable(TireTable):
         out[rest], cell[rest] = self._evaluate(self.rest, oc[rest], hc[rest], pc[rest])
         return out, cell
 
-    def _lookup_scalar(self, omega, deflection, pressure):
-        if not (math.isfinite(omega) and math.isfinite(deflection) and math.isfinite(pressure)
-                and deflection >= 0.0 and pressure >= 0.0):
-            return self._invalid_scalar(omega, deflection, pressure)
-        part, omega, deflection, pressure, flags = self._clamp_scalar(
-            omega, deflection, pressure)
+    def _scalar_row(self, part, omega, deflection, pressure):
+        """Return both sides' parts at one clamped, valid point, combined (see ``_sides``)."""
         if part is self.rest:
-            return super()._lookup_scalar(omega, deflection, pressure)
+            return self._point(part, omega, deflection, pressure)
         branch = 'outer' if deflection < self.kink_deflection(omega, pressure) else 'inner'
         fwd, f_cell = self._point(self.parts[f'fwd_{branch}'], omega, deflection, pressure)
         aft, a_cell = self._point(self.parts[f'aft_{branch}'], omega, deflection, pressure)
@@ -121,28 +116,7 @@ class SidedTable(TireTable):
         row[self._aft] = aft[self._aft]
         row[self._summed] += aft[self._summed]
         cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
-        out = dict(zip(self.fields, row))
-        out['omega_rad_s'] = np.float64(omega)
-        out['speed_mps'] = np.float64(omega * self.a0)
-        out['deflection_m'] = np.float64(deflection)
-        out['pressure_Pa'] = np.float64(pressure)
-        out['theta0'] = np.float64(math.acos(1.0 - deflection / self.a0))
-        out['flags'] = np.int64(flags | cell)
-        return out
-
-    def _point(self, part, omega, deflection, pressure):
-        """One part at one clamped point: (fields row, cell flags as int)."""
-        if kernels.KERNEL is not None:
-            # Fresh buffers each call: a table may be shared by threads (a node's reload).
-            row = np.empty((1, len(self.fields)))
-            cell = np.empty(1, dtype=np.int64)
-            kernels.run(part, self._scaled, np.array((omega,)), np.array((deflection,)),
-                        np.array((pressure,)), row, cell)
-            return row[0], int(cell[0])
-        row, cell = part.point(omega, deflection, pressure)
-        row = np.array(row, dtype=float)
-        row[self._scaled_index] *= pressure
-        return row, int(cell)
+        return row, cell
 
     def _load_at(self, oc, hc, pc):
         """Interpolated load [N] only (the inverse's inner loop)."""
