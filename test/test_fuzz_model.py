@@ -29,7 +29,18 @@ def test_solve_never_raises_and_flags_every_nan(tire, loss, points, include_shea
     finite_inputs = np.isfinite(omega) & np.isfinite(deflection) & np.isfinite(pressure)
     assert np.all((flags[~finite_inputs] & int(Flag.INPUT_INVALID)) != 0)
     good = (flags & int(EXPLAINS_NAN)) == 0
-    assert np.all(sol.load_N[good] >= 0.0)
+    if not include_shear:
+        assert np.all(sol.load_N[good] >= 0.0)
+        return
+    # With the edge shear terms Q_F, Q_A (Eqs. 49-52) the load is the patch's (>= 0) plus
+    # them, and they can outweigh it (README, "Shear mismatch": thousands of newtons); e.g.
+    # H = 0.125 m at p0 = 0 gives -1830 N. So: the patch part is >= 0 and the sum adds up.
+    with np.errstate(all='ignore'):
+        patch = solve(tire, omega, deflection, pressure, loss=loss, include_shear=False)
+    assert np.all(patch.load_N[good] >= 0.0)
+    with np.errstate(all='ignore'):
+        total = patch.load_N + sol.shear_fwd_N + sol.shear_aft_N
+    np.testing.assert_allclose(sol.load_N[good], total[good], rtol=1e-12, atol=1e-9)
 
 
 @settings(max_examples=100, deadline=None)
