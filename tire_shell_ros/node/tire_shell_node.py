@@ -11,6 +11,7 @@ outside the table are clamped and flagged (WARN).
 import functools
 import gc
 import math
+import signal
 import sys
 import threading
 import time
@@ -30,6 +31,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -680,23 +682,44 @@ def make_executor(name):
     return SingleThreadedExecutor()
 
 
-def spin(executor, name):
+# How long the executor may wait before Python looks at a pending signal again [s].
+SIGNAL_CHECK_S = 0.5
+
+
+def spin(executor, stopped):
     """
-    Spin until shutdown.
+    Spin until ``stopped`` is done (see ``stop_on_signals``) or the context shuts down.
 
     ``EventsExecutor.spin()`` in rclpy 7.1.6 never runs a callback here and ignores SIGINT.
     ``spin_until_future_complete`` works, and keeps the dispatch loop in C++ (a ``spin_once``
-    loop returns to Python for every message: a quarter more CPU per message), so the events
-    executor spins until a future that the context's shutdown (Ctrl-C, SIGTERM) completes.
+    loop returns to Python for every message: a quarter more CPU per message). The timeout
+    brings the main thread back to Python at least every ``SIGNAL_CHECK_S``, where a pending
+    signal's handler runs even when no message comes.
     """
-    if name == 'events':
-        stopped = Future()
-        context = rclpy.get_default_context()   # make_executor's
-        context.on_shutdown(lambda: stopped.done() or stopped.set_result(True))
-        while rclpy.ok(context=context) and not stopped.done():
-            executor.spin_until_future_complete(stopped, timeout_sec=1.0)
-    else:
-        executor.spin()
+    context = rclpy.get_default_context()   # make_executor's
+    events = not isinstance(executor, SingleThreadedExecutor)
+    while rclpy.ok(context=context) and not stopped.done():
+        if events:
+            executor.spin_until_future_complete(stopped, timeout_sec=SIGNAL_CHECK_S)
+        else:
+            executor.spin_once(timeout_sec=SIGNAL_CHECK_S)
+
+
+def stop_on_signals(stopped):
+    """
+    Make SIGINT and SIGTERM complete ``stopped``, so that spinning ends between callbacks.
+
+    rclpy's own handlers shut the context down from their signal thread, or (SIGINT) raise
+    KeyboardInterrupt wherever the main thread is: in the middle of a callback that has
+    recorded a wrench but not yet its tire_state. This handler raises nothing; the callback in
+    progress runs to its end, then the spin loop returns and the nodes (and their bags) are
+    finished before rclpy shuts down. Returns the previous handlers.
+    """
+    def on_signal(_signum, _frame):
+        if not stopped.done():
+            stopped.set_result(True)
+
+    return {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def run_nodes(create, args=None, label=NODE_NAME):
@@ -721,12 +744,16 @@ def run_nodes(create, args=None, label=NODE_NAME):
 
     """
     try:
-        rclpy.init(args=args)
+        # Signals are handled by stop_on_signals, not by rclpy: a stop never cuts a callback in
+        # half, and one during start-up lets the nodes finish starting, then stops them.
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl's RCLError: e.g. a params file YAML error
         print(f'{label}: cannot start: {exc}', file=sys.stderr)
         return 2
     nodes = []
     code = 0
+    stopped = Future()
+    previous = stop_on_signals(stopped)
     try:
         create(nodes)
         name = nodes[0].executor_name
@@ -739,7 +766,7 @@ def run_nodes(create, args=None, label=NODE_NAME):
         for node in nodes:
             executor.add_node(node)
         settle_garbage_collector()
-        spin(executor, name)
+        spin(executor, stopped)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
@@ -753,6 +780,8 @@ def run_nodes(create, args=None, label=NODE_NAME):
     finally:
         for node in reversed(nodes):
             node.destroy_node()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         rclpy.try_shutdown()
     return code
 
