@@ -9,10 +9,8 @@ the ``launch`` package itself is not installable here.
 
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 
@@ -38,14 +36,8 @@ def ros_env(extra=None):
 
 
 def node_script(name='tire_shell_node'):
-    """Return the installed console script ``name`` next to this interpreter."""
-    candidate = pathlib.Path(sys.executable).parent / name
-    if candidate.exists():
-        return str(candidate)
-    found = shutil.which(name)
-    if not found:
-        raise FileNotFoundError(f'{name} is not installed (pip install -e .)')
-    return found
+    """Return the installed console script ``name`` (``paths.console_script``)."""
+    return paths.console_script(name)
 
 
 def write_params_file(directory, params, node='/**'):

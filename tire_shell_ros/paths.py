@@ -7,6 +7,7 @@ Works in a colcon install (ament index), a plain venv (``<prefix>/share``) and a
 import importlib.util
 import os
 import pathlib
+import shutil
 import sys
 
 PACKAGE = 'tire_shell_ros'
@@ -27,6 +28,26 @@ def share_dir():
         return source_tree
     raise FileNotFoundError(
         f'cannot find the {PACKAGE} share directory (config/, bags/); is the package installed?')
+
+
+def console_script(name):
+    """
+    Return the installed console script ``name``: beside this interpreter, else on PATH.
+
+    Raises
+    ------
+    FileNotFoundError
+        If it is in neither place (the package is not installed).
+
+    """
+    beside = pathlib.Path(sys.executable).parent / name
+    if beside.exists():
+        return str(beside)
+    found = shutil.which(name)
+    if not found:
+        raise FileNotFoundError(f'{name} is not installed (run scripts/setup_venv.sh, or '
+                                'pip install -e .)')
+    return found
 
 
 def config_dir():

@@ -15,10 +15,8 @@ Every child gets loopback-only DDS and the caller's ROS_DOMAIN_ID.
 import datetime
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -42,14 +40,11 @@ class DemoError(Exception):
 
 
 def script(name):
-    """Return an installed console script: next to this interpreter, else on PATH."""
-    here = pathlib.Path(sys.executable).parent / name
-    if here.exists():
-        return str(here)
-    found = shutil.which(name)
-    if not found:
-        raise DemoError(f'{name} is not installed (run scripts/setup_venv.sh)')
-    return found
+    """Return an installed console script (``paths.console_script``); DemoError if missing."""
+    try:
+        return paths.console_script(name)
+    except FileNotFoundError as exc:
+        raise DemoError(str(exc)) from None
 
 
 def child_env():
