@@ -202,39 +202,37 @@ class TireTable:
 
     def _interpolate(self, oc, hc, pc):
         """All stored fields (N, F) and cell flags at clamped valid 1-D inputs."""
-        n = oc.size
-        out = np.empty((n, len(self.fields)))
-        cell = np.empty(n, dtype=np.int64)
-        parts = [(self.rolling, None)]
-        if self.rest is not None:
-            at_rest = oc == 0.0
-            if at_rest.any():
-                parts = [(self.rolling, np.nonzero(~at_rest)[0]),
-                         (self.rest, np.nonzero(at_rest)[0])]
-        for part, index in parts:
-            o_, h_, p_ = (oc, hc, pc) if index is None else (oc[index], hc[index], pc[index])
-            m = o_.size
-            if kernels.KERNEL is not None:
-                if index is None:
-                    kernels.run(part, self._scaled, o_, h_, p_, out, cell)
-                else:
-                    sub_out = np.empty((m, len(self.fields)))
-                    sub_cell = np.empty(m, dtype=np.int64)
-                    kernels.run(part, self._scaled, o_, h_, p_, sub_out, sub_cell)
-                    out[index] = sub_out
-                    cell[index] = sub_cell
-                continue
-            for start in range(0, m, CHUNK):
-                sl = slice(start, min(start + CHUNK, m))
-                values, fl = part.interpolate(*part.locate(o_[sl], h_[sl], p_[sl]))
-                if self._scaled_list:
-                    values[:, self._scaled_index] *= p_[sl][:, None]
-                if index is None:
-                    out[sl] = values
-                    cell[sl] = fl
-                else:
-                    out[index[sl]] = values
-                    cell[index[sl]] = fl
+        if self.rest is None or not np.any(oc == 0.0):
+            return self._rolling_values(oc, hc, pc)
+        out = np.empty((oc.size, len(self.fields)))
+        cell = np.empty(oc.size, dtype=np.int64)
+        at_rest = oc == 0.0
+        rolling, rest = np.nonzero(~at_rest)[0], np.nonzero(at_rest)[0]
+        out[rolling], cell[rolling] = self._rolling_values(oc[rolling], hc[rolling],
+                                                           pc[rolling])
+        out[rest], cell[rest] = self._evaluate(self.rest, oc[rest], hc[rest], pc[rest])
+        return out, cell
+
+    def _rolling_values(self, o, h, p):
+        """Return the stored fields and cell flags where the rolling part answers (1-D inputs)."""
+        return self._evaluate(self.rolling, o, h, p)
+
+    def _evaluate(self, part, o, h, p):
+        """One part's fields (pressure-scaled ones multiplied back), cell flags; 1-D inputs."""
+        m = o.size
+        out = np.empty((m, len(self.fields)))
+        cell = np.empty(m, dtype=np.int64)
+        if m == 0:
+            return out, cell
+        if kernels.KERNEL is not None:
+            kernels.run(part, self._scaled, o, h, p, out, cell)
+            return out, cell
+        for start in range(0, m, CHUNK):
+            sl = slice(start, start + CHUNK)
+            values, fl = part.interpolate(*part.locate(o[sl], h[sl], p[sl]))
+            if self._scaled_list:
+                values[:, self._scaled_index] *= p[sl][:, None]
+            out[sl], cell[sl] = values, fl
         return out, cell
 
     def _lookup_array(self, omega_rad_s, deflection_m, pressure_Pa):

@@ -22,8 +22,6 @@ import numpy as np
 from tire_shell_ros.model import Flag
 from tire_shell_ros.model.groups import dimensionless_groups
 from tire_shell_ros.model.solve import structural_kink_cos_theta0
-from tire_shell_ros.table import kernels
-from tire_shell_ros.table.grid import CHUNK
 from tire_shell_ros.table.lookup import TireTable
 
 _NO_CONTACT = int(Flag.NO_CONTACT)
@@ -58,25 +56,7 @@ class SidedTable(TireTable):
                                          self._pa_per_pa * pressure)
         return self.a0 * (1.0 - c_k)
 
-    def _evaluate(self, part, o, h, p):
-        """One part's fields (pressure-scaled ones multiplied back), cell flags; 1-D inputs."""
-        m = o.size
-        out = np.empty((m, len(self.fields)))
-        cell = np.empty(m, dtype=np.int64)
-        if m == 0:
-            return out, cell
-        if kernels.KERNEL is not None:
-            kernels.run(part, self._scaled, o, h, p, out, cell)
-            return out, cell
-        for start in range(0, m, CHUNK):
-            sl = slice(start, start + CHUNK)
-            values, fl = part.interpolate(*part.locate(o[sl], h[sl], p[sl]))
-            if self._scaled_list:
-                values[:, self._scaled_index] *= p[sl][:, None]
-            out[sl], cell[sl] = values, fl
-        return out, cell
-
-    def _sides(self, o, h, p):
+    def _rolling_values(self, o, h, p):
         """Combine the forward and aft parts (inner at H >= H_k, outer below) at 1-D inputs."""
         # Most points lie above the kink: every point through the inner parts, then the few
         # below it again through the outer ones.
@@ -93,20 +73,8 @@ class SidedTable(TireTable):
         cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
         return fwd, cell
 
-    def _interpolate(self, oc, hc, pc):
-        """All stored fields (N, F) and cell flags at clamped valid 1-D inputs."""
-        if self.rest is None or not np.any(oc == 0.0):
-            return self._sides(oc, hc, pc)
-        out = np.empty((oc.size, len(self.fields)))
-        cell = np.empty(oc.size, dtype=np.int64)
-        at_rest = oc == 0.0
-        rolling, rest = np.nonzero(~at_rest)[0], np.nonzero(at_rest)[0]
-        out[rolling], cell[rolling] = self._sides(oc[rolling], hc[rolling], pc[rolling])
-        out[rest], cell[rest] = self._evaluate(self.rest, oc[rest], hc[rest], pc[rest])
-        return out, cell
-
     def _scalar_row(self, part, omega, deflection, pressure):
-        """Return both sides' parts at one clamped, valid point, combined (see ``_sides``)."""
+        """Return both sides' parts at one clamped, valid point, combined as in a batch."""
         if part is self.rest:
             return self._point(part, omega, deflection, pressure)
         branch = 'outer' if deflection < self.kink_deflection(omega, pressure) else 'inner'
