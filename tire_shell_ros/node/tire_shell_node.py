@@ -767,11 +767,11 @@ def run_nodes(create, args=None, label=NODE_NAME):
             executor.add_node(node)
         settle_garbage_collector()
         spin(executor, stopped)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except _rclpy.RCLError:
-        # A signal that shuts the context down between two executor waits surfaces as
-        # "failed to initialize wait set" (ros2/rclpy#398): that is the shutdown, not a fault.
+        # A context shut down from elsewhere between two executor waits surfaces as "failed to
+        # initialize wait set" (ros2/rclpy#398): that is the shutdown, not a fault.
         if rclpy.ok():
             raise
     except StartupError as exc:
