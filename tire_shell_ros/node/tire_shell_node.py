@@ -722,7 +722,7 @@ def stop_on_signals(stopped):
     return {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
-def run_nodes(create, args=None, label=NODE_NAME):
+def run_nodes(create, args=None, label=NODE_NAME, startup_errors=()):
     """
     Initialize rclpy, create the nodes, spin them on one executor until shutdown, clean up.
 
@@ -736,6 +736,9 @@ def run_nodes(create, args=None, label=NODE_NAME):
         Command line for ``rclpy.init`` (``--ros-args`` welcome).
     label : str
         Program name for the one-line start-up errors.
+    startup_errors : tuple of exception types
+        Raised by ``create`` for a problem the user can fix, like ``StartupError``: printed as
+        one line after ``label``, exit code 2.
 
     Returns
     -------
@@ -774,7 +777,7 @@ def run_nodes(create, args=None, label=NODE_NAME):
         # initialize wait set" (ros2/rclpy#398): that is the shutdown, not a fault.
         if rclpy.ok():
             raise
-    except StartupError as exc:
+    except (StartupError, *startup_errors) as exc:
         print(f'{label}: {exc}', file=sys.stderr)
         code = 2
     finally:

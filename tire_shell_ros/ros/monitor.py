@@ -23,13 +23,12 @@ import sys
 import foxglove
 from foxglove import Channel, Context, Schema
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tire_shell_ros.bag import BagError, ros_schema_text
+from tire_shell_ros.node.tire_shell_node import run_nodes
 
 NODE_NAME = 'tire_shell_monitor'
 SERVER_NAME = 'tire_shell_ros'
@@ -83,6 +82,9 @@ def _split_type(type_name):
 
 class TireMonitor(Node):
     """Forward tire topics, raw CDR, to a Foxglove WebSocket server this node owns."""
+
+    # What run_nodes spins it with (rclpy's default executor, as rclpy.spin did).
+    executor_name = 'single_threaded'
 
     def __init__(self, **node_kwargs):
         """Declare the parameters, start the server and the topic discovery timer."""
@@ -203,21 +205,9 @@ class TireMonitor(Node):
 
 def main(args=None):
     """Run the monitor until SIGINT or SIGTERM; return the process exit code."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TireMonitor()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except MonitorError as err:
-        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # The node's run loop: signals stop it between callbacks, then the server is closed.
+    return run_nodes(lambda nodes: nodes.append(TireMonitor()), args,
+                     label=f'{NODE_NAME}: error', startup_errors=(MonitorError,))
 
 
 if __name__ == '__main__':
