@@ -103,7 +103,7 @@ def run_feeder(wheels, duration_s, rate_hz, start_at_ns, reliability='reliable',
     rclpy.init()
     node = rclpy.create_node('bench_feeder')
     # The lightest executor here, so the nodes get the CPU (spin_once only: see
-    # tire_shell_node.spin).
+    # runner.spin).
     executor = EventsExecutor()
     executor.add_node(node)
     qos = _qos(reliability)
@@ -201,19 +201,17 @@ def run_feeder(wheels, duration_s, rate_hz, start_at_ns, reliability='reliable',
     rclpy.try_shutdown()
 
 
-def run_echo(wheels, executor_name_, reliability='reliable'):
+def run_echo(wheels, executor_name, reliability='reliable'):
     """Baseline: the same I/O as the tire nodes with no work (JointState stamp -> wrench)."""
     from geometry_msgs.msg import WrenchStamped
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    from tire_shell_ros.node.tire_shell_node import run_nodes
+    from tire_shell_ros.node.runner import run_nodes
 
     class Echo(Node):
         """One do-nothing wheel: JointState in, its stamp out in a wrench."""
-
-        executor_name = executor_name_
 
         def __init__(self, wheel):
             super().__init__('echo_node', namespace=f'/{wheel}')
@@ -235,7 +233,7 @@ def run_echo(wheels, executor_name_, reliability='reliable'):
     def create(nodes):
         nodes.extend(Echo(wheel) for wheel in wheels)
 
-    return run_nodes(create, label='bench_echo')
+    return run_nodes(create, label='bench_echo', executor=executor_name)
 
 
 class _Child:

@@ -3,15 +3,13 @@
 
 One node per wheel, all names relative, so ``__ns:=/fl`` puts a wheel's topics under ``/fl``.
 The heavy work (the shell model) is done once, in the lookup table; a callback is one table
-lookup (a few microseconds) and three publishes. Behaviour on bad input is documented in
-the README; in short: invalid, stale or missing inputs stop the outputs (ERROR), points
+lookup (a few microseconds) and three publishes. What each bad input gives is
+decided by ``output_policy`` (the README's bad-input table), the same module offline
+processing asks; in short: invalid, stale or missing inputs stop the outputs (ERROR), points
 outside the table are clamped and flagged (WARN).
 """
 
 import functools
-import gc
-import math
-import signal
 import sys
 import threading
 import time
@@ -19,61 +17,33 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
     ParameterException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from tire_shell_ros import output_policy as policy
 from tire_shell_ros.model.flags import Flag, flag_names
 from tire_shell_ros.node import cdr_in, diagnostics, parameters
-from tire_shell_ros.node.diagnostics import ERROR, OK, WARN
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
 from tire_shell_ros.node.recorder import Recorder, ros_type_name, unique_bag_path
+from tire_shell_ros.node.runner import run_nodes, StartupError
+from tire_shell_ros.table import default_table, TableError, TireTable
 
-NODE_NAME = 'tire_shell_node'
+NODE_NAME = policy.NODE_NAME
 _OUT_OF_TABLE = int(Flag.OUT_OF_TABLE)
-_STALE = int(Flag.STALE_INPUT)
-# Model flags that are worth a WARN when an output is still published.
-_CARE_FLAGS = int(Flag.NO_CONTACT | Flag.PAST_CRITICAL_SPEED | Flag.NEAR_CRITICAL_SPEED
-                  | Flag.WEAK_WAVE_DECAY | Flag.SHELL_UNSTABLE | Flag.EDGE_NOT_FOUND)
+_MODEL_WARN_FLAGS = int(policy.MODEL_WARN_FLAGS)
 # The fastest a change of state re-publishes /diagnostics [s]; the timer catches the rest.
 _MIN_CHANGE_INTERVAL_S = 0.1
 _FLOAT64_TYPE = 'std_msgs/msg/Float64'
 _JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
-
-
-@functools.lru_cache(maxsize=64)
-def _model_flags_text(flags):
-    """Return the WARN text for model flags ``flags`` (built once per combination)."""
-    return ('model flags: ' + ', '.join(flag_names(flags))
-            + ' (estimate published; see the flags field of tire_state)')
-
-
-def _out_of_table_text(table):
-    """Return the WARN text for a clamped input: the table's ranges."""
-    low_o, high_o = table.omega_range
-    low_h, high_h = table.deflection_range
-    low_p, high_p = table.pressure_range
-    return ('input outside the table, clamped (flag out_of_table): table '
-            f'covers Ω {low_o:g}..{high_o:g} rad/s, H {low_h:g}..{high_h:g} m, '
-            f'p0 {low_p:g}..{high_p:g} Pa; build a wider table '
-            '(tire-shell build-table) if this is normal operation')
-
-
-class StartupError(Exception):
-    """A start-up problem the user can fix (bad parameter, unusable table): no traceback."""
 
 
 def load_table(config):
@@ -92,7 +62,6 @@ def load_table(config):
         With the table/tire error's message (names the file).
 
     """
-    from tire_shell_ros.table import default_table, TableError, TireTable
     try:
         if config.table_path:
             table = TireTable.load(config.table_path, loss_law=config.loss_law)
@@ -102,7 +71,7 @@ def load_table(config):
         raise StartupError(f'cannot load the lookup table: {exc}') from None
     # Warm up: the first lookup loads the compiled kernel (~0.3 s). Inside the first
     # wheel-speed callback it made a 1 kHz stream overflow qos_depth.
-    table.lookup(1.0, 0.02, config.inflation_pressure)
+    table.lookup(1.0, 0.02, policy.fallback_pressure_Pa(config.inflation_pressure, table.tire))
     return table
 
 
@@ -187,7 +156,11 @@ class TireShellNode(Node):
             self.get_logger().warning(
                 f'parameter {name!r} is not a tire_shell_node parameter (typo?); ignored')
         self.table = load_table(config)
-        self._reloading = False
+        self._pressure_fallback = policy.fallback_pressure_Pa(config.inflation_pressure,
+                                                              self.table.tire)
+        # Each reload request takes the next number; a loaded table is put in service only if
+        # no later request came meanwhile (the last one asked for wins, not the last to load).
+        self._reload_generation = 0
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.inputs = {'wheel_speed': _Input(), 'deflection': _Input(),
@@ -227,7 +200,7 @@ class TireShellNode(Node):
                        'tire_wrench': self.wrench_pub.topic_name,
                        'patch_edges': self.patch_pub.topic_name,
                        'tire_state': self.state_pub.topic_name}
-        self.status_name = f'{NODE_NAME}: {self.get_fully_qualified_name()}'
+        self.status_name = policy.status_name(self.get_fully_qualified_name())
         self._last_status = None
         self._last_status_wall = 0.0
         self._checked_version = None
@@ -244,8 +217,8 @@ class TireShellNode(Node):
         self.recorder = None
         if config.record:
             self._start_recording(config)
-        self.health.set('wheel_speed', WARN, self._waiting_text('wheel_speed'))
-        self.health.set('deflection', WARN, self._waiting_text('deflection'))
+        for name in ('wheel_speed', 'deflection'):
+            self.health.set(name, policy.level_of('waiting'), self._waiting_text(name))
         self.get_logger().info(
             f'tire {self.table.tire.name}, {self.table.loss_law} loss, table '
             f'{self.table.path or "(built in memory)"}; publish_mode {config.publish_mode}, '
@@ -270,11 +243,12 @@ class TireShellNode(Node):
             self.publish_timer = self.create_timer(1.0 / config.publish_rate,
                                                    self.on_publish_timer)
 
-    def _waiting_text(self, name):
-        topic = self.topics[name]
-        kind = ('sensor_msgs/JointState' if name == 'wheel_speed'
+    def _input_kind(self, name):
+        return ('sensor_msgs/JointState' if name == 'wheel_speed'
                 and self._config.wheel_speed_source == 'joint_state' else 'std_msgs/Float64')
-        return f'no message on {topic} yet: publish {kind} there (or remap the topic)'
+
+    def _waiting_text(self, name):
+        return policy.waiting_text(self.topics[name], self._input_kind(name))
 
     # ------------------------------------------------------------- parameters
     def on_set_parameters(self, params):
@@ -297,6 +271,10 @@ class TireShellNode(Node):
             self.outputs.set_frame_id(new.frame_id)
         if new.wheel_joint != old.wheel_joint:
             self._joint_key = new.wheel_joint.encode()
+        if new.inflation_pressure != old.inflation_pressure:
+            with self._lock:
+                self._pressure_fallback = policy.fallback_pressure_Pa(new.inflation_pressure,
+                                                                      self.table.tire)
         if (new.publish_mode, new.publish_rate) != (old.publish_mode, old.publish_rate):
             self._apply_publish_mode(new)
         if (new.tire, new.loss_law, new.table_path) != (old.tire, old.loss_law,
@@ -309,27 +287,47 @@ class TireShellNode(Node):
         self.publish_diagnostics(force=True)
 
     def _reload_table_async(self, config):
-        """Load the new table off the executor thread; the old one serves until it is ready."""
-        self.health.set('table', WARN, f'loading the table for {config.tire} '
-                        f'({config.loss_law}); outputs use the previous table until then')
-        self._reloading = True
+        """
+        Load the new table off the executor thread; the old one serves until it is ready.
+
+        Returns the thread doing it. With several reloads in flight, only the table of the
+        last request is put in service (and only its failure is reported), whichever finishes
+        last.
+        """
+        with self._lock:
+            self._reload_generation += 1
+            generation = self._reload_generation
+        self.health.set('table', policy.level_of('table_loading'),
+                        f'loading the table for {config.tire} ({config.loss_law}); outputs use '
+                        'the previous table until then')
 
         def work():
             try:
                 table = load_table(config)
             except StartupError as exc:
-                self.health.set('table', ERROR, f'{exc}; still using the previous table '
-                                f'({self.table.tire.name}, {self.table.loss_law}): fix tire, '
-                                'loss_law or table_path')
-            else:
                 with self._lock:
-                    self.table = table
-                self.health.clear('table')
-                self.get_logger().info(f'table reloaded: {table.tire.name}, {table.loss_law}')
-            finally:
-                self._reloading = False
+                    if generation != self._reload_generation:
+                        return      # a later request decides what serves
+                    serving = self.table
+                self.health.set('table', policy.level_of('table_reload_failed'),
+                                f'{exc}; still using the previous table '
+                                f'({serving.tire.name}, {serving.loss_law}): fix tire, '
+                                'loss_law or table_path')
+                return
+            with self._lock:
+                if generation != self._reload_generation:
+                    self.get_logger().info(f'table for {config.tire} ({config.loss_law}) '
+                                           'loaded after a later request: not used')
+                    return
+                self.table = table
+                self._pressure_fallback = policy.fallback_pressure_Pa(
+                    self._config.inflation_pressure, table.tire)
+            self.health.clear('table')
+            self.get_logger().info(f'table reloaded: {table.tire.name}, {table.loss_law}')
 
-        threading.Thread(target=work, name='table-reload', daemon=True).start()
+        thread = threading.Thread(target=work, name='table-reload', daemon=True)
+        thread.start()
+        return thread
 
     # -------------------------------------------------------------- recording
     def _start_recording(self, config):
@@ -338,7 +336,8 @@ class TireShellNode(Node):
             self.recorder = Recorder(path)
         except Exception as exc:  # noqa: BLE001 - BagError or OSError: report, keep running
             self.recorder = None
-            self.health.set('recording', WARN, f'cannot record to {path}: {exc}; outputs '
+            self.health.set('recording', policy.level_of('recording_failed'),
+                            f'cannot record to {path}: {exc}; outputs '
                             'continue: fix record_path, then set record false and true')
             return
         self.health.clear('recording')
@@ -365,8 +364,8 @@ class TireShellNode(Node):
             recorder.write_serialized(topic, type_name, data, now_ns)
         else:
             recorder.write(topic, data, now_ns)
-        if recorder.error is not None and self.health.level_of('recording') == OK:
-            self.health.set('recording', WARN,
+        if recorder.error is not None and self.health.level_of('recording') == policy.OK:
+            self.health.set('recording', policy.level_of('recording_failed'),
                             f'recording to {recorder.path} failed: {recorder.error}; outputs '
                             'continue unrecorded: free disk space, then set record false '
                             'and true to start a new bag')
@@ -376,16 +375,8 @@ class TireShellNode(Node):
         return self.get_clock().now().nanoseconds
 
     @guarded('wheel_speed')
-    def on_wheel_speed(self, msg):
-        """Take a wheel speed Ω [rad/s] (std_msgs/Float64); publish in mode on_input."""
-        now_ns = self._now_ns()
-        if self.recorder is not None:
-            self._record(self.topics['wheel_speed'], msg, now_ns)
-        self._take_speed(msg.data, now_ns, None)
-
-    @guarded('wheel_speed')
     def on_wheel_speed_cdr(self, data):
-        """``on_wheel_speed`` for the serialized message (what the subscription delivers)."""
+        """Take a wheel speed Ω [rad/s] (std_msgs/Float64, CDR); publish in mode on_input."""
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
@@ -395,16 +386,8 @@ class TireShellNode(Node):
         self._take_speed(value, now_ns, None)
 
     @guarded('joint_state')
-    def on_joint_state(self, msg):
-        """Take the wheel joint's velocity [rad/s] from a JointState, keeping its stamp."""
-        now_ns = self._now_ns()
-        if self.recorder is not None:
-            self._record(self.topics['wheel_speed'], msg, now_ns)
-        self._take_joint_state(msg, now_ns)
-
-    @guarded('joint_state')
     def on_joint_state_cdr(self, data):
-        """``on_joint_state`` for the serialized message (what the subscription delivers)."""
+        """Take the wheel joint's velocity [rad/s] from a JointState (CDR), keeping its stamp."""
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['wheel_speed'], _JOINT_STATE_TYPE, data, now_ns)
@@ -422,12 +405,15 @@ class TireShellNode(Node):
             index = msg.name.index(joint)
             velocity = msg.velocity[index]
         except (ValueError, IndexError):
-            self.rejected += 1
-            self.health.set('wheel_speed', ERROR,
-                            f'joint {joint!r} has no velocity in {self.topics["wheel_speed"]} '
-                            f'(joints: {", ".join(msg.name[:8]) or "none"}): set wheel_joint '
-                            'to one of them')
-            self.publish_diagnostics()
+            if self._config.publish_mode == 'on_input':
+                # Evaluated like any input, so the other inputs' conditions are current too.
+                self._evaluate_and_publish(now_ns, None, speed_problem=(
+                    'joint_missing', policy.joint_missing_text(
+                        joint, self.topics['wheel_speed'], list(msg.name))))
+            else:
+                self.health.set('wheel_speed', policy.level_of('joint_missing'),
+                                policy.joint_missing_text(joint, self.topics['wheel_speed'],
+                                                          list(msg.name)))
             return
         stamp = msg.header.stamp
         self._take_speed(velocity, now_ns, (stamp.sec, stamp.nanosec)
@@ -439,16 +425,8 @@ class TireShellNode(Node):
             self._evaluate_and_publish(now_ns, stamp)
 
     @guarded('deflection')
-    def on_deflection(self, msg):
-        """Take a deflection H [m] (std_msgs/Float64, compression positive)."""
-        now_ns = self._now_ns()
-        if self.recorder is not None:
-            self._record(self.topics['deflection'], msg, now_ns)
-        self.inputs['deflection'].update(float(msg.data), now_ns)
-
-    @guarded('deflection')
     def on_deflection_cdr(self, data):
-        """``on_deflection`` for the serialized message (what the subscription delivers)."""
+        """Take a deflection H [m] (std_msgs/Float64, CDR, compression positive)."""
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
@@ -458,16 +436,8 @@ class TireShellNode(Node):
         self.inputs['deflection'].update(value, now_ns)
 
     @guarded('inflation_pressure')
-    def on_inflation_pressure(self, msg):
-        """Take an inflation pressure p0 [Pa]; it replaces the parameter while fresh."""
-        now_ns = self._now_ns()
-        if self.recorder is not None:
-            self._record(self.topics['inflation_pressure'], msg, now_ns)
-        self.inputs['inflation_pressure'].update(float(msg.data), now_ns)
-
-    @guarded('inflation_pressure')
     def on_inflation_pressure_cdr(self, data):
-        """``on_inflation_pressure`` for the serialized message."""
+        """Take an inflation pressure p0 [Pa] (CDR); it replaces the parameter while fresh."""
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['inflation_pressure'], _FLOAT64_TYPE, data, now_ns)
@@ -483,56 +453,60 @@ class TireShellNode(Node):
         self._evaluate_and_publish(self._now_ns(), speed.stamp)
 
     # ------------------------------------------------------------- evaluation
-    def _check_input(self, name, now_ns, topic):
-        """Return the input's value, or None after setting its ERROR/WARN condition."""
+    def _set_condition(self, key, problem):
+        """Set health ``key`` from ``problem`` (``(condition, text)``) or clear it; True if OK."""
+        if problem is None:
+            self.health.clear(key)
+            return True
+        condition, text = problem
+        self.health.set(key, policy.level_of(condition), text)
+        return False
+
+    def _input_problem(self, name, now_ns):
+        """Return ``(condition, text)`` for input ``name`` if it gives no output, else None."""
         entry = self.inputs[name]
-        if entry.value is None:
-            self.health.set(name, WARN, self._waiting_text(name))
-            return None
-        value = entry.value
-        if not math.isfinite(value):
-            self.health.set(name, ERROR, f'{topic} is {value}: no output until a finite value '
-                            'arrives; fix its publisher')
-            return None
-        if (now_ns - entry.received_ns) * 1e-9 > self._config.stale_timeout:
-            # No age in the text: a changing message would re-publish /diagnostics each time.
-            self.health.set(name, ERROR, f'{topic} is stale (older than stale_timeout '
-                            f'{self._config.stale_timeout:g} s): no output until it is '
-                            'fresh; check its publisher or raise stale_timeout')
-            return None
-        if name == 'deflection' and value < 0.0:
-            self.health.set(name, ERROR, f'{topic} is {value:.6g} m < 0 (wheel off the ground '
-                            'or sign reversed): no output; publish compression as H >= 0')
-            return None
-        self.health.clear(name)
-        return value
+        age_s = 0.0 if entry.value is None else (now_ns - entry.received_ns) * 1e-9
+        return policy.check_input(name, entry.value, age_s, self._config.stale_timeout,
+                                  self.topics[name], self._input_kind(name))
+
+    def _check_input(self, name, now_ns):
+        """Return the input's value, or None after setting its ERROR/WARN condition."""
+        if self._set_condition(name, self._input_problem(name, now_ns)):
+            return self.inputs[name].value
+        return None
 
     def _pressure(self, now_ns):
-        """Return (pressure [Pa] or None, extra flags) from the topic while fresh, else param."""
+        """Return (pressure [Pa] or None, extra flags): the topic's while fresh, else fallback."""
         entry = self.inputs['inflation_pressure']
-        if entry.value is None:
-            return self._config.inflation_pressure, 0
-        value = entry.value
-        topic = self.topics['inflation_pressure']
-        if (now_ns - entry.received_ns) * 1e-9 > self._config.stale_timeout:
-            self.health.set('inflation_pressure', WARN,
-                            f'{topic} is stale (older than stale_timeout): using the parameter '
-                            f'inflation_pressure {self._config.inflation_pressure:g} Pa, '
-                            'outputs flagged stale_input')
-            return self._config.inflation_pressure, _STALE
-        if not (math.isfinite(value) and value > 0.0):
-            self.health.set('inflation_pressure', ERROR, f'{topic} is {value!r} Pa: no output '
-                            'until a finite pressure > 0 arrives; fix its publisher')
-            return None, 0
-        self.health.clear('inflation_pressure')
-        return value, 0
+        age_s = 0.0 if entry.value is None else (now_ns - entry.received_ns) * 1e-9
+        pressure, condition, text, extra = policy.check_pressure(
+            entry.value, age_s, self._config.stale_timeout, self.topics['inflation_pressure'],
+            self._pressure_fallback)
+        self._set_condition('inflation_pressure', None if condition is None else (condition,
+                                                                                  text))
+        return pressure, extra
 
-    def evaluate(self, now_ns):
-        """Look the latest inputs up; return ``(result, extra_flags)`` or None for no output."""
-        omega = self._check_input('wheel_speed', now_ns, self.topics['wheel_speed'])
-        deflection = self._check_input('deflection', now_ns, self.topics['deflection'])
+    def evaluate(self, now_ns, speed_problem=None):
+        """
+        Look the latest inputs up; return ``(result, extra_flags)`` or None for no output.
+
+        Every condition an input can raise is set or cleared here, at each evaluation, so the
+        status after an input depends on that input alone, as ``tire-shell process`` computes
+        it (``output_policy``). ``speed_problem`` is a wheel-speed condition found before the
+        value could be read (a JointState without the wheel joint).
+        """
+        health = self.health
+        if speed_problem is None:
+            omega = self._check_input('wheel_speed', now_ns)
+        else:
+            self._set_condition('wheel_speed', speed_problem)
+            omega = None
+        deflection = self._check_input('deflection', now_ns)
         pressure, extra = self._pressure(now_ns)
         if omega is None or deflection is None or pressure is None:
+            # No estimate: the estimate's conditions describe none.
+            health.clear('table_range')
+            health.clear('model')
             return None
         with self._lock:
             table = self.table
@@ -540,26 +514,26 @@ class TireShellNode(Node):
         flags = int(result['flags']) | extra
         bad = missing_fields(result)
         if bad:
-            self.health.set('model', ERROR, f'no finite solution at Ω {omega:g} rad/s, H '
-                            f'{deflection:g} m, p0 {pressure:g} Pa ({", ".join(bad)} undefined; '
-                            f'flags: {", ".join(flag_names(flags)) or "none"}): no output')
+            health.clear('table_range')
+            health.set('model', policy.level_of('no_solution'), policy.no_solution_text(
+                omega, deflection, pressure, bad, flags))
             return None
-        health = self.health
         if flags & _OUT_OF_TABLE:
             if self._range_text[0] is not table:
-                self._range_text = (table, _out_of_table_text(table))
-            health.set('table_range', WARN, self._range_text[1])
+                self._range_text = (table, policy.out_of_table_text(table))
+            health.set('table_range', policy.level_of('out_of_table'), self._range_text[1])
         else:
             health.clear('table_range')
-        if flags & _CARE_FLAGS:
-            health.set('model', WARN, _model_flags_text(flags & _CARE_FLAGS))
+        if flags & _MODEL_WARN_FLAGS:
+            health.set('model', policy.level_of('model_flags'),
+                       policy.model_flags_text(flags & _MODEL_WARN_FLAGS))
         else:
             health.clear('model')
         return result, extra
 
-    def _evaluate_and_publish(self, now_ns, stamp):
+    def _evaluate_and_publish(self, now_ns, stamp, speed_problem=None):
         """Evaluate; publish (and record) the outputs; ``stamp`` (sec, nanosec) or None."""
-        evaluated = self.evaluate(now_ns)
+        evaluated = self.evaluate(now_ns, speed_problem)
         if evaluated is None:
             self.rejected += 1
             self.publish_diagnostics()
@@ -592,7 +566,8 @@ class TireShellNode(Node):
     # ------------------------------------------------------------ diagnostics
     def report_exception(self, role, exc):
         """Turn an unexpected exception in callback ``role`` into an ERROR diagnostic."""
-        self.health.set('internal', ERROR, f'unexpected {type(exc).__name__} in {role}: {exc} '
+        self.health.set('internal', policy.level_of('internal'),
+                        f'unexpected {type(exc).__name__} in {role}: {exc} '
                         '(a bug: please report it with the input that caused it)')
         self.get_logger().error(f'{role}: {type(exc).__name__}: {exc}',
                                 throttle_duration_sec=5.0)
@@ -654,11 +629,10 @@ class TireShellNode(Node):
             self.wrench_pub, self.patch_pub, self.state_pub))
         # Staleness shows even when no wheel-speed message arrives to trigger an evaluation.
         for name in ('wheel_speed', 'deflection'):
-            topic = self.topics[name]
             entry = self.inputs[name]
             if (entry.value is not None
                     and entry.age_s(now_ns) > self._config.stale_timeout):
-                self._check_input(name, now_ns, topic)
+                self._check_input(name, now_ns)
         now_wall = time.monotonic()
         if now_wall - self._last_periodic_wall >= self._config.diagnostics_period:
             self._last_periodic_wall = now_wall
@@ -674,136 +648,9 @@ class TireShellNode(Node):
         return super().destroy_node()
 
 
-def make_executor(name):
-    """Return the executor ``name`` ('single_threaded' or 'events') for the default context."""
-    if name == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
-# How long the executor may wait before Python looks at a pending signal again [s].
-SIGNAL_CHECK_S = 0.5
-
-
-def spin(executor, stopped):
-    """
-    Spin until ``stopped`` is done (see ``stop_on_signals``) or the context shuts down.
-
-    ``EventsExecutor.spin()`` in rclpy 7.1.6 never runs a callback here and ignores SIGINT.
-    ``spin_until_future_complete`` works, and keeps the dispatch loop in C++ (a ``spin_once``
-    loop returns to Python for every message: a quarter more CPU per message). The timeout
-    brings the main thread back to Python at least every ``SIGNAL_CHECK_S``, where a pending
-    signal's handler runs even when no message comes.
-    """
-    context = rclpy.get_default_context()   # make_executor's
-    events = not isinstance(executor, SingleThreadedExecutor)
-    while rclpy.ok(context=context) and not stopped.done():
-        if events:
-            executor.spin_until_future_complete(stopped, timeout_sec=SIGNAL_CHECK_S)
-        else:
-            executor.spin_once(timeout_sec=SIGNAL_CHECK_S)
-
-
-def stop_on_signals(stopped):
-    """
-    Make SIGINT and SIGTERM complete ``stopped``, so that spinning ends between callbacks.
-
-    rclpy's own handlers shut the context down from their signal thread, or (SIGINT) raise
-    KeyboardInterrupt wherever the main thread is: in the middle of a callback that has
-    recorded a wrench but not yet its tire_state. This handler raises nothing; the callback in
-    progress runs to its end, then the spin loop returns and the nodes (and their bags) are
-    finished before rclpy shuts down. Returns the previous handlers.
-    """
-    def on_signal(_signum, _frame):
-        if not stopped.done():
-            stopped.set_result(True)
-
-    return {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-
-
-def run_nodes(create, args=None, label=NODE_NAME, startup_errors=()):
-    """
-    Initialize rclpy, create the nodes, spin them on one executor until shutdown, clean up.
-
-    Parameters
-    ----------
-    create : callable
-        ``create(nodes)`` appends each node to the list ``nodes`` as it is created (so the ones
-        made before a failure are destroyed too); the first node's ``executor`` parameter
-        picks the executor.
-    args : list of str, optional
-        Command line for ``rclpy.init`` (``--ros-args`` welcome).
-    label : str
-        Program name for the one-line start-up errors.
-    startup_errors : tuple of exception types
-        Raised by ``create`` for a problem the user can fix, like ``StartupError``: printed as
-        one line after ``label``, exit code 2.
-
-    Returns
-    -------
-    int
-        0, or 2 after a start-up error (printed as one line, no traceback).
-
-    """
-    try:
-        # Signals are handled by stop_on_signals, not by rclpy: a stop never cuts a callback in
-        # half, and one during start-up lets the nodes finish starting, then stops them.
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: e.g. a params file YAML error
-        print(f'{label}: cannot start: {exc}', file=sys.stderr)
-        return 2
-    nodes = []
-    code = 0
-    stopped = Future()
-    previous = stop_on_signals(stopped)
-    try:
-        create(nodes)
-        name = nodes[0].executor_name
-        for node in nodes[1:]:
-            if node.executor_name != name:
-                node.get_logger().warning(
-                    f'executor {node.executor_name!r} ignored: this process spins all its '
-                    f"wheels with the first one's ({name!r})")
-        executor = make_executor(name)
-        for node in nodes:
-            executor.add_node(node)
-        settle_garbage_collector()
-        spin(executor, stopped)
-    except ExternalShutdownException:
-        pass
-    except _rclpy.RCLError:
-        # A context shut down from elsewhere between two executor waits surfaces as "failed to
-        # initialize wait set" (ros2/rclpy#398): that is the shutdown, not a fault.
-        if rclpy.ok():
-            raise
-    except (StartupError, *startup_errors) as exc:
-        print(f'{label}: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        for node in reversed(nodes):
-            node.destroy_node()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        rclpy.try_shutdown()
-    return code
-
-
-def settle_garbage_collector():
-    """
-    Keep the cyclic garbage collector out of the 1 kHz path once start-up is done.
-
-    Everything built so far (modules, the table, the nodes) is moved to the permanent
-    generation, so no collection walks it again; the hot path allocates no reference cycles,
-    so collections after this are rare and short.
-    """
-    gc.collect()
-    gc.freeze()
-
-
 def main(args=None):
     """Entry point of the ``tire_shell_node`` console script (``--ros-args`` welcome)."""
-    return run_nodes(lambda nodes: nodes.append(TireShellNode()), args)
+    return run_nodes(lambda nodes: nodes.append(TireShellNode()), args, label=NODE_NAME)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,8 @@ import sys
 
 from rclpy.exceptions import InvalidNamespaceException
 
-from tire_shell_ros.node.tire_shell_node import run_nodes, StartupError, TireShellNode
+from tire_shell_ros.node.runner import run_nodes, StartupError
+from tire_shell_ros.node.tire_shell_node import TireShellNode
 
 PROGRAM = 'tire_shell_wheels'
 DEFAULT_WHEELS = ('fl', 'fr', 'rl', 'rr')

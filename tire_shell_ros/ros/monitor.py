@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tire_shell_ros.bag import BagError, ros_schema_text
-from tire_shell_ros.node.tire_shell_node import run_nodes
+from tire_shell_ros.node.runner import run_nodes
 
 NODE_NAME = 'tire_shell_monitor'
 SERVER_NAME = 'tire_shell_ros'
@@ -82,9 +82,6 @@ def _split_type(type_name):
 
 class TireMonitor(Node):
     """Forward tire topics, raw CDR, to a Foxglove WebSocket server this node owns."""
-
-    # What run_nodes spins it with (rclpy's default executor, as rclpy.spin did).
-    executor_name = 'single_threaded'
 
     def __init__(self, **node_kwargs):
         """Declare the parameters, start the server and the topic discovery timer."""
@@ -207,7 +204,8 @@ def main(args=None):
     """Run the monitor until SIGINT or SIGTERM; return the process exit code."""
     # The node's run loop: signals stop it between callbacks, then the server is closed.
     return run_nodes(lambda nodes: nodes.append(TireMonitor()), args,
-                     label=f'{NODE_NAME}: error', startup_errors=(MonitorError,))
+                     label=f'{NODE_NAME}: error', executor='single_threaded',
+                     startup_errors=(MonitorError,))
 
 
 if __name__ == '__main__':
