@@ -10,12 +10,12 @@ atomic rename, keeping the original as ``<file>.orig`` unless told not to, and f
 
 import os
 import pathlib
-import re
 import shutil
 
 from tire_shell_ros.bag import metadata as md
 from tire_shell_ros.bag.errors import BagError, BagFormatError
-from tire_shell_ros.bag.reader import _FileScan, resolve_bag_files
+from tire_shell_ros.bag.mcap_format import FileScan
+from tire_shell_ros.bag.reader import channel_topics, mcap_files, resolve_bag_files
 from tire_shell_ros.bag.writer import BagWriter
 
 
@@ -29,14 +29,13 @@ def _rewrite(scan, target, compression):
     writer = BagWriter(tmp_dir, compression=compression, max_chunk_duration_ns=0)
     try:
         channel_topic = {}
-        for channel_id, (topic, encoding, schema_id, mapping) in sorted(scan.channels.items()):
-            name, _schema_encoding, text = scan.schemas.get(schema_id, ('', '', ''))
-            if not name:
+        for channel_id, info in sorted(channel_topics(scan).items()):
+            if not info.msg_type:
                 continue
-            writer.add_topic(topic, name, qos=md.parse_qos_profiles(
-                mapping.get('offered_qos_profiles', '')) or None, schema_text=text,
-                serialization_format=encoding or 'cdr')
-            channel_topic[channel_id] = topic
+            writer.add_topic(info.name, info.msg_type, qos=info.offered_qos_profiles or None,
+                             schema_text=info.schema_text,
+                             serialization_format=info.serialization_format or 'cdr')
+            channel_topic[channel_id] = info.name
         wanted = set(channel_topic)
         for source in sorted(scan.sources, key=lambda s: s.start_ns):
             try:
@@ -58,7 +57,7 @@ def _rewrite(scan, target, compression):
         writer.finish()
         shutil.rmtree(tmp_dir, ignore_errors=True)
         raise
-    return tmp_dir / writer._files[0]['path'], tmp_dir, report
+    return writer.file_path, tmp_dir, report
 
 
 def _damaged_chunks(scan):
@@ -100,11 +99,10 @@ def repair_bag(path, *, keep_original=True, compression='zstd'):
 
     """
     path = pathlib.Path(path)
-    if path.is_dir() and not any(path.glob('*.mcap')):
-        raise BagFormatError(f'{path}: no .mcap files to repair')
     if path.is_dir():
-        files = sorted(path.glob('*.mcap'), key=lambda p: [
-            int(t) if t.isdigit() else t for t in re.split(r'(\d+)', p.name)])
+        files = mcap_files(path)
+        if not files:
+            raise BagFormatError(f'{path}: no .mcap files to repair')
         try:
             listed, _info = resolve_bag_files(path)
             if set(listed) >= set(files):
@@ -117,7 +115,7 @@ def repair_bag(path, *, keep_original=True, compression='zstd'):
     entries = []
     topics = {}
     for file_path in files:
-        scan = _FileScan(file_path, 0)
+        scan = FileScan(file_path, 0)
         try:
             # A finished file can still hold a chunk that fails its CRC: rewrite it too.
             damaged = _damaged_chunks(scan) if scan.finished else 0
@@ -146,19 +144,17 @@ def repair_bag(path, *, keep_original=True, compression='zstd'):
             result['files'].append(report)
         else:
             result['untouched'].append(str(file_path))
-        scan = _FileScan(file_path, 0)
+        scan = FileScan(file_path, 0)
         try:
             counts, start, end, total = scan.statistics or ({}, 0, 0, 0)
             entries.append({'path': file_path.name, 'start_ns': start, 'end_ns': end,
                             'message_count': total})
-            for channel_id, (topic, encoding, schema_id, mapping) in scan.channels.items():
-                name = scan.schemas.get(schema_id, ('', '', ''))[0]
-                entry = topics.setdefault(topic, {
-                    'name': topic, 'type': name, 'serialization_format': encoding,
-                    'offered_qos_profiles': md.parse_qos_profiles(
-                        mapping.get('offered_qos_profiles', '')),
-                    'type_description_hash': mapping.get('topic_type_hash', ''),
-                    'message_count': 0})
+            for channel_id, info in channel_topics(scan).items():
+                entry = topics.setdefault(info.name, {
+                    'name': info.name, 'type': info.msg_type,
+                    'serialization_format': info.serialization_format,
+                    'offered_qos_profiles': info.offered_qos_profiles,
+                    'type_description_hash': info.type_description_hash, 'message_count': 0})
                 entry['message_count'] += int(counts.get(channel_id, 0))
         finally:
             scan.close()

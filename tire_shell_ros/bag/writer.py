@@ -24,7 +24,7 @@ import zlib
 
 import numpy as np
 
-from tire_shell_ros.bag import metadata as md, records as rec
+from tire_shell_ros.bag import mcap_format as fmt, metadata as md
 from tire_shell_ros.bag.errors import BagError, BagExistsError, BagWriteError
 from tire_shell_ros.bag.schemas import (
     normalize_type_name,
@@ -40,28 +40,8 @@ try:
 except Exception:  # noqa: BLE001 - not installed as a distribution (source tree)
     LIBRARY = 'tire_shell_ros'
 
-COMPRESSIONS = ('zstd', 'lz4', 'none')
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 DEFAULT_MAX_CHUNK_DURATION_NS = 1_000_000_000
-_MESSAGE_DTYPE_HEAD = [('op', 'u1'), ('length', '<u8'), ('channel', '<u2'), ('sequence', '<u4'),
-                       ('log', '<u8'), ('pub', '<u8')]
-_HEAD_DTYPE = np.dtype(_MESSAGE_DTYPE_HEAD)
-
-
-def _compressor(compression, level):
-    if compression == 'zstd':
-        import zstandard
-        ctx = zstandard.ZstdCompressor(level=3 if level is None else level)
-        return 'zstd', ctx.compress
-    if compression == 'lz4':
-        import lz4.frame
-
-        def compress(data):
-            return lz4.frame.compress(data, compression_level=0 if level is None else level)
-        return 'lz4', compress
-    if compression in ('none', '', None):
-        return '', None
-    raise BagError(f'unknown compression {compression!r}; choose one of {", ".join(COMPRESSIONS)}')
 
 
 class _Channel:
@@ -125,7 +105,7 @@ class BagWriter:
                  max_bagfile_duration_ns=0, overwrite=False, compression_level=None,
                  custom_data=None, fsync=False):
         self.path = pathlib.Path(bag_dir)
-        self.compression, self._compress = _compressor(compression, compression_level)
+        self.compression, self._compress = fmt.compressor(compression, compression_level)
         self.chunk_size = int(chunk_size)
         self.max_chunk_duration_ns = int(max_chunk_duration_ns or 0)
         self.max_bagfile_size = int(max_bagfile_size or 0)
@@ -181,7 +161,7 @@ class BagWriter:
         self._file_start_ns = None
         self._file_end_ns = 0
         self._reset_chunk()
-        self._emit(rec.MAGIC + rec.header('ros2', LIBRARY))
+        self._emit(fmt.MAGIC + fmt.header('ros2', LIBRARY))
         for channel in self._channels.values():
             self._write_channel_definition(channel)
 
@@ -210,10 +190,7 @@ class BagWriter:
                 self._data_crc = zlib.crc32(view[:written], self._data_crc)
                 view = view[written:]
         except OSError as exc:
-            self._error = (f'{self.file_path}: write failed ({exc.strerror or exc}); the file is '
-                           'readable up to the last complete chunk; finish it with '
-                           f'`tire-shell bag repair {self.path}`')
-            raise BagWriteError(self._error) from None
+            self._fail(f'write failed ({exc.strerror or exc})')
 
     # -- topics ---------------------------------------------------------------------------------
 
@@ -269,10 +246,10 @@ class BagWriter:
         schema_id, text = self._schemas[channel.msg_type]
         out = b''
         if schema_id not in self._file_schemas:
-            schema_record = rec.schema(schema_id, channel.msg_type, SCHEMA_ENCODING, text)
+            schema_record = fmt.schema(schema_id, channel.msg_type, SCHEMA_ENCODING, text)
             self._file_schemas[schema_id] = schema_record
             out += schema_record
-        channel_record = rec.channel(channel.id, schema_id, channel.topic, channel.serialization,
+        channel_record = fmt.channel(channel.id, schema_id, channel.topic, channel.serialization,
                                      channel.metadata())
         self._file_channels[channel.id] = channel_record
         self._emit(out + channel_record)
@@ -322,8 +299,8 @@ class BagWriter:
             chunk = self._chunk
             channel.times.append(log_time_ns)
             channel.offsets.append(len(chunk))
-            chunk += rec.MESSAGE_HEAD.pack(
-                rec.OP_MESSAGE, rec.MESSAGE_FIXED_BODY + len(data), channel.id,
+            chunk += fmt.MESSAGE_HEAD.pack(
+                fmt.OP_MESSAGE, fmt.MESSAGE_FIXED_BODY + len(data), channel.id,
                 channel.sequence & 0xFFFFFFFF, log_time_ns,
                 log_time_ns if publish_time_ns is None else int(publish_time_ns))
             chunk += data
@@ -380,15 +357,15 @@ class BagWriter:
                 if count > 1 and lengths.min() == lengths.max():
                     # One size: one join, then rows, instead of a loop per message.
                     datas = np.frombuffer(b''.join(datas), dtype=np.uint8).reshape(count, -1)
-            head = np.empty(count, dtype=_HEAD_DTYPE)
-            head['op'] = rec.OP_MESSAGE
-            head['length'] = lengths + rec.MESSAGE_FIXED_BODY
+            head = np.empty(count, dtype=fmt.MESSAGE_HEAD_DTYPE)
+            head['op'] = fmt.OP_MESSAGE
+            head['length'] = lengths + fmt.MESSAGE_FIXED_BODY
             head['channel'] = channel.id
             head['sequence'] = (np.arange(count, dtype=np.uint64) + channel.sequence) & 0xFFFFFFFF
             head['log'] = log
             head['pub'] = pub
             channel.sequence += count
-            sizes = lengths + rec.MESSAGE_HEAD_SIZE
+            sizes = lengths + fmt.MESSAGE_HEAD_SIZE
             sorted_times = bool(np.all(log[1:] >= log[:-1]))
             start = 0
             ends = np.cumsum(sizes)   # once: re-summing the rest per chunk was quadratic
@@ -414,7 +391,7 @@ class BagWriter:
     def _append_piece(self, channel, head, datas, log, sizes):
         base = len(self._chunk)
         offsets = base + np.concatenate(([0], np.cumsum(sizes[:-1]))).astype(np.uint64)
-        size = rec.MESSAGE_HEAD_SIZE
+        size = fmt.MESSAGE_HEAD_SIZE
         if isinstance(datas, np.ndarray):
             rows = np.empty((len(datas), size + datas.shape[1]), dtype=np.uint8)
             rows[:, :size] = head.view(np.uint8).reshape(len(datas), size)
@@ -455,13 +432,7 @@ class BagWriter:
             compressed = self._compress(records)
         else:
             compressed = records
-        chunk_record = rec.chunk(self._chunk_start_ns, self._chunk_end_ns, records,
-                                 self.compression, compressed)
-        chunk_offset = self._offset
-        index_offsets = {}
-        index_records = []
-        position = chunk_offset + len(chunk_record)
-        per_channel = {}
+        message_times = {}
         for channel in self._channels.values():
             if not channel.times and not channel.batch_index:
                 continue
@@ -470,33 +441,21 @@ class BagWriter:
             for piece_times, piece_offsets in channel.batch_index:
                 times.append(piece_times)
                 offsets.append(piece_offsets)
-            times = np.concatenate(times)
-            offsets = np.concatenate(offsets)
-            order = np.argsort(times, kind='stable')
-            pairs = np.empty((len(times), 2), dtype='<u8')
-            pairs[:, 0] = times[order]
-            pairs[:, 1] = offsets[order]
-            record = rec.message_index(channel.id, pairs.tobytes())
-            index_offsets[channel.id] = position
-            position += len(record)
-            index_records.append(record)
-            per_channel[channel] = len(times)
-        index_bytes = b''.join(index_records)
-        self._emit(chunk_record + index_bytes)
+            message_times[channel.id] = (np.concatenate(times), np.concatenate(offsets))
+        data, chunk_index = fmt.chunk_and_indexes(
+            self._chunk_start_ns, self._chunk_end_ns, records, self.compression, compressed,
+            self._offset, message_times)
+        self._emit(data)
         if self.fsync:
-            try:
-                os.fsync(self._fd.fileno())
-            except OSError as exc:
-                self._error = f'{self.file_path}: fsync failed ({exc.strerror})'
-                raise BagWriteError(self._error) from None
-        self._chunk_indexes.append(rec.chunk_index(
-            self._chunk_start_ns, self._chunk_end_ns, chunk_offset, len(chunk_record),
-            index_offsets, len(index_bytes), self.compression, len(compressed), len(records)))
+            self._sync()
+        self._chunk_indexes.append(chunk_index)
         self._chunk_count += 1
         # Only now do the messages count: they are in the file.
-        for channel, count in per_channel.items():
-            channel.count += count
-            channel.file_count += count
+        for channel in self._channels.values():
+            if channel.id in message_times:
+                count = len(message_times[channel.id][0])
+                channel.count += count
+                channel.file_count += count
         info = self._files[-1]
         if self._file_start_ns is None or self._chunk_start_ns < self._file_start_ns:
             self._file_start_ns = self._chunk_start_ns
@@ -531,45 +490,42 @@ class BagWriter:
         if self._chunk_count_msgs:
             self._close_chunk(split=False)
         meta_offset = self._offset
-        meta_record = rec.metadata('rosbag2', {
+        meta_record = fmt.metadata('rosbag2', {
             'serialized_metadata': md.serialize_metadata(self._bag_info())})
         self._emit(meta_record)
-        self._metadata_indexes.append(rec.metadata_index(meta_offset, len(meta_record), 'rosbag2'))
-        self._emit(rec.data_end(self._data_crc))
-        summary_start = self._offset
-        groups = []
-        parts = []
-        position = summary_start
-
-        def group(opcode, items):
-            nonlocal position
-            if not items:
-                return
-            blob = b''.join(items)
-            groups.append(rec.summary_offset(opcode, position, len(blob)))
-            parts.append(blob)
-            position += len(blob)
-
+        self._metadata_indexes.append(fmt.metadata_index(meta_offset, len(meta_record), 'rosbag2'))
+        self._emit(fmt.data_end(self._data_crc))
         channel_counts = {c.id: c.file_count for c in self._channels.values()}
         info = self._files[-1]
-        group(rec.OP_SCHEMA, list(self._file_schemas.values()))
-        group(rec.OP_CHANNEL, list(self._file_channels.values()))
-        group(rec.OP_STATISTICS, [rec.statistics(
+        statistics = fmt.statistics(
             info['message_count'], len(self._file_schemas), len(self._file_channels),
             self._chunk_count, len(self._metadata_indexes),
             info['start_ns'] if info['message_count'] else 0,
-            info['end_ns'] if info['message_count'] else 0, channel_counts)])
-        group(rec.OP_CHUNK_INDEX, self._chunk_indexes)
-        group(rec.OP_METADATA_INDEX, self._metadata_indexes)
-        summary_offset_start = position
-        summary = b''.join(parts) + b''.join(groups)
-        footer = rec.footer_head(summary_start, summary_offset_start)
-        crc = zlib.crc32(footer, zlib.crc32(summary))
-        self._emit(summary + footer + rec.U32.pack(crc) + rec.MAGIC)
+            info['end_ns'] if info['message_count'] else 0, channel_counts)
+        self._emit(fmt.summary_and_footer(self._offset, [
+            (fmt.OP_SCHEMA, list(self._file_schemas.values())),
+            (fmt.OP_CHANNEL, list(self._file_channels.values())),
+            (fmt.OP_STATISTICS, [statistics]),
+            (fmt.OP_CHUNK_INDEX, self._chunk_indexes),
+            (fmt.OP_METADATA_INDEX, self._metadata_indexes)]))
         if self.fsync:
             os.fsync(self._fd.fileno())
         self._fd.close()
         self._fd = None
+
+    def _sync(self):
+        """``fsync`` the file; a failure poisons the writer like a failed write."""
+        try:
+            os.fsync(self._fd.fileno())
+        except OSError as exc:
+            self._fail(f'fsync failed ({exc.strerror or exc}); what was written may not be on '
+                       'the disk')
+
+    def _fail(self, reason):
+        """Stop the writer for good: every later write raises this error."""
+        self._error = (f'{self.file_path}: {reason}; the file is readable up to the last '
+                       f'complete chunk; finish it with `tire-shell bag repair {self.path}`')
+        raise BagWriteError(self._error) from None
 
     def finish(self):
         """
