@@ -6,6 +6,7 @@ messages of the last ``max_chunk_duration_ns``; everything older is readable fro
 unfinished file and kept by ``tire-shell bag repair``.
 """
 
+import errno
 import json
 import os
 import signal
@@ -19,7 +20,7 @@ import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_typestore, Stores
 
-from tire_shell_ros.bag import BagReader, BagWriter
+from tire_shell_ros.bag import BagError, BagReader, BagWriteError, BagWriter, metadata
 from tire_shell_ros.bag.cdr import decode_float64, encode_float64
 from tire_shell_ros.bag.repair import repair_bag
 
@@ -84,6 +85,92 @@ def _validate_with_mcap(path):
             count += 1
         assert reader.get_summary() is not None
     return count
+
+
+def _descriptors_on(path):
+    """Return this process's open file descriptors that point at ``path``."""
+    target = os.path.realpath(path)
+    found = []
+    for fd in os.listdir('/proc/self/fd'):
+        try:
+            if os.readlink(f'/proc/self/fd/{fd}') == target:
+                found.append(fd)
+        except OSError:   # the descriptor listdir itself used, closed by now
+            pass
+    return found
+
+
+def _half_written(bag):
+    """Return a writer with fsync on: 50 messages in a finished chunk, 50 in the open one."""
+    writer = BagWriter(bag, fsync=True, compression='none')
+    writer.add_topic('/fl/deflection', 'std_msgs/msg/Float64')
+    datas = encode_float64(np.arange(100.0))
+    for i, data in enumerate(datas):
+        writer.write('/fl/deflection', data, 1_000_000_000 + i * 1_000_000)
+        if i == 49:
+            writer.flush()
+    return writer
+
+
+@pytest.mark.parametrize('failing', ['last chunk', 'summary'])
+def test_fsync_failure_in_finish_still_closes_the_file_and_writes_metadata(
+        tmp_path, monkeypatch, failing):
+    """finish()'s first fsync is the open chunk's, its second the summary's: either fails."""
+    bag = tmp_path / 'sync'
+    writer = _half_written(bag)
+    mcap_file = bag / 'sync_0.mcap'
+    assert _descriptors_on(mcap_file)
+    real_fsync, calls = os.fsync, []
+
+    def fsync(fd):
+        calls.append(fd)
+        if len(calls) == (1 if failing == 'last chunk' else 2):
+            raise OSError(errno.EIO, 'Input/output error')
+        real_fsync(fd)
+    monkeypatch.setattr(os, 'fsync', fsync)
+    with pytest.raises(BagWriteError, match='sync_0.mcap: fsync failed'):
+        writer.finish()
+    assert len(calls) == (1 if failing == 'last chunk' else 2)
+    assert _descriptors_on(mcap_file) == []            # closed all the same
+    meta = (bag / 'metadata.yaml').read_text()         # and metadata.yaml written
+    writer.finish()                                    # nothing is left to do: quiet
+    assert writer.error and 'fsync failed' in writer.error
+    with pytest.raises(BagWriteError, match='fsync failed'):
+        writer.write('/fl/deflection', encode_float64([0.0])[0], 2_000_000_000)
+    with BagReader(bag) as reader:
+        t, datas = reader.read_topic('/fl/deflection')
+        unfinished = reader.unfinished
+    # Both chunks reached the file before their fsync; only the summary's fsync leaves a
+    # finished file, the last chunk's stops the writer before its summary.
+    np.testing.assert_array_equal(decode_float64(datas), np.arange(100.0))
+    if failing == 'summary':
+        assert unfinished == [] and 'message_count: 100' in meta
+        assert _validate_with_mcap(mcap_file) == 100
+    else:
+        assert unfinished == [mcap_file] and 'message_count: 50' in meta
+        assert repair_bag(bag)['files'][0]['messages'] == 100
+
+
+def test_finish_writes_metadata_yaml_on_a_later_call_after_it_failed(tmp_path, monkeypatch):
+    bag = tmp_path / 'meta'
+    writer = _half_written(bag)
+    real_write = metadata.write_metadata_yaml
+
+    def no_room(*_args):
+        raise OSError(errno.ENOSPC, 'No space left on device')
+    monkeypatch.setattr(metadata, 'write_metadata_yaml', no_room)
+    with pytest.raises(BagWriteError, match='metadata.yaml: cannot write: No space left'):
+        writer.finish()
+    assert not (bag / 'metadata.yaml').exists()
+    assert _descriptors_on(bag / 'meta_0.mcap') == []
+    monkeypatch.setattr(metadata, 'write_metadata_yaml', real_write)
+    writer.finish()                                    # room again: this call completes
+    assert writer.error is None
+    assert 'message_count: 100' in (bag / 'metadata.yaml').read_text()
+    with BagReader(bag) as reader:
+        assert reader.unfinished == [] and reader.message_count == 100
+    with pytest.raises(BagError, match='finished'):
+        writer.write('/fl/deflection', encode_float64([0.0])[0], 2_000_000_000)
 
 
 def test_sigkill_loses_at_most_the_open_chunk_and_repair_keeps_the_rest(tmp_path):

@@ -150,7 +150,9 @@ class BagWriter:
         try:
             self._fd = open(self.path / name, 'xb', buffering=0)
         except OSError as exc:
-            raise BagWriteError(f'{self.path / name}: cannot create: {exc.strerror}') from None
+            self._files.pop()   # metadata.yaml must not list a file that is not there
+            self._error = f'{self.path / name}: cannot create: {exc.strerror}'
+            raise BagWriteError(self._error) from None
         self._offset = 0
         self._data_crc = 0
         self._chunk_indexes = []
@@ -180,6 +182,8 @@ class BagWriter:
         """Hand bytes of the data section to the OS; a failure poisons the writer."""
         if self._error is not None:
             raise BagWriteError(self._error)
+        if self._fd is None:
+            raise BagError(f'{self.path}: the bag is finished; nothing more can be written')
         view = memoryview(data)
         try:
             while view:
@@ -284,10 +288,8 @@ class BagWriter:
         """
         with self._lock:
             channel = self._channels.get(topic)
-            if channel is None:
-                self._unknown_topic(topic)
-            if self._error is not None:
-                raise BagWriteError(self._error)
+            if channel is None or self._error is not None or self._fd is None:
+                self._refuse(topic)
             log_time_ns = int(log_time_ns)
             if self._chunk_start_ns is None:
                 self._chunk_start_ns = log_time_ns
@@ -309,7 +311,12 @@ class BagWriter:
             if len(chunk) >= self.chunk_size or self._chunk_due(time.monotonic()):
                 self._close_chunk()
 
-    def _unknown_topic(self, topic):
+    def _refuse(self, topic):
+        """Raise why a write cannot be taken: unknown topic, failed or finished writer."""
+        if self._error is not None:
+            raise BagWriteError(self._error)
+        if self._fd is None:
+            raise BagError(f'{self.path}: the bag is finished; nothing more can be written')
         raise BagError(f'{self.path}: topic {topic} was not added (call add_topic first)')
 
     def _chunk_due(self, now):
@@ -339,8 +346,8 @@ class BagWriter:
         """
         with self._lock:
             channel = self._channels.get(topic)
-            if channel is None:
-                self._unknown_topic(topic)
+            if channel is None or self._error is not None or self._fd is None:
+                self._refuse(topic)
             log = np.asarray(log_times_ns, dtype=np.int64).astype(np.uint64)
             count = len(datas)
             if log.shape != (count,):
@@ -417,13 +424,13 @@ class BagWriter:
     def flush_if_due(self):
         """Close the open chunk if it has been open ``max_chunk_duration_ns`` (call on a timer)."""
         with self._lock:
-            if self._error is None and not self._finished and self._chunk_due(time.monotonic()):
+            if self._error is None and self._fd is not None and self._chunk_due(time.monotonic()):
                 self._close_chunk()
 
     def flush(self):
         """Close the open chunk now, so everything written so far is on disk."""
         with self._lock:
-            if self._error is None and not self._finished and self._chunk_count_msgs:
+            if self._error is None and self._fd is not None and self._chunk_count_msgs:
                 self._close_chunk()
 
     def _close_chunk(self, split=True):
@@ -509,9 +516,8 @@ class BagWriter:
             (fmt.OP_CHUNK_INDEX, self._chunk_indexes),
             (fmt.OP_METADATA_INDEX, self._metadata_indexes)]))
         if self.fsync:
-            os.fsync(self._fd.fileno())
-        self._fd.close()
-        self._fd = None
+            self._sync()
+        self._close_file()
 
     def _sync(self):
         """``fsync`` the file; a failure poisons the writer like a failed write."""
@@ -521,47 +527,60 @@ class BagWriter:
             self._fail(f'fsync failed ({exc.strerror or exc}); what was written may not be on '
                        'the disk')
 
+    def _close_file(self):
+        """Close the file; an error the OS reports only now poisons the writer."""
+        fd, self._fd = self._fd, None
+        try:
+            fd.close()
+        except OSError as exc:
+            self._fail(f'close failed ({exc.strerror or exc})')
+
     def _fail(self, reason):
         """Stop the writer for good: every later write raises this error."""
         self._error = (f'{self.file_path}: {reason}; the file is readable up to the last '
                        f'complete chunk; finish it with `tire-shell bag repair {self.path}`')
         raise BagWriteError(self._error) from None
 
-    def finish(self):
+    def finish(self) -> None:
         """
         Finish the bag: last chunk, summary, footer, ``metadata.yaml``. Idempotent.
 
-        After a write error the ``.mcap`` file is left as it is (readable up to the last
-        complete chunk) and ``metadata.yaml`` still describes what reached the disk.
+        The ``.mcap`` file is closed and ``metadata.yaml`` written (describing what reached the
+        disk) whatever happens on the way. After a write or ``fsync`` error the ``.mcap`` file
+        is left as it is (readable up to the last complete chunk), and the error is raised once,
+        after that clean-up; a second call does nothing. Only when ``metadata.yaml`` itself
+        cannot be written does a later call try again.
 
         Raises
         ------
         BagWriteError
-            If the disk refused the final records (first call only).
+            If the disk refused the final records, ``fsync`` failed, or ``metadata.yaml``
+            could not be written.
 
         """
         with self._lock:
             if self._finished:
                 return
-            self._finished = True
             failure = None
-            if self._error is None:
-                try:
-                    self._finish_file()
-                except BagWriteError as exc:
-                    failure = exc
             if self._fd is not None:
-                try:
-                    self._fd.close()
-                except OSError:
-                    pass
-                self._fd = None
+                if self._error is None:
+                    try:
+                        self._finish_file()
+                    except BagWriteError as exc:
+                        failure = exc
+                if self._fd is not None:    # the file's finishing stopped half way
+                    try:
+                        self._fd.close()
+                    except OSError:
+                        pass                 # the writer already failed; that error is raised
+                    self._fd = None
             try:
                 md.write_metadata_yaml(self.path, self._bag_info())
             except OSError as exc:
-                if failure is None:
-                    failure = BagWriteError(
-                        f'{self.path / md.METADATA_FILE}: cannot write: {exc.strerror}')
+                # Not finished: a later call, once there is room, writes metadata.yaml.
+                raise BagWriteError(f'{self.path / md.METADATA_FILE}: cannot write: '
+                                    f'{exc.strerror or exc}') from failure
+            self._finished = True
             if failure is not None:
                 raise failure
 
