@@ -2,6 +2,7 @@
 
 from tire_shell_ros.model.contact_patch import LOSS_LAWS, STRUCTURAL, VISCOUS
 from tire_shell_ros.model.flags import Flag, flag_names
+from tire_shell_ros.model.inverse import deflection_for_load
 from tire_shell_ros.model.solve import (
     contact_onset_deflection,
     FIELD_UNITS,
@@ -12,10 +13,6 @@ from tire_shell_ros.model.solve import (
 from tire_shell_ros.model.tire import Tire
 
 __all__ = [
-    'contact_onset_deflection', 'FIELD_UNITS', 'Flag', 'flag_names', 'LOSS_LAWS', 'Solution',
-    'SOLUTION_FIELDS', 'solve', 'STRUCTURAL', 'Tire', 'VISCOUS', 'deflection_for_load',
+    'contact_onset_deflection', 'deflection_for_load', 'FIELD_UNITS', 'Flag', 'flag_names',
+    'LOSS_LAWS', 'Solution', 'SOLUTION_FIELDS', 'solve', 'STRUCTURAL', 'Tire', 'VISCOUS',
 ]
-
-from tire_shell_ros.model.inverse import deflection_for_load  # noqa: E402
-
-__all__.append('deflection_for_load')
