@@ -13,7 +13,7 @@ from tire_shell_ros.table.grid import (
     node_deflections,
     ROWS_BELOW,
 )
-from tire_shell_ros.table.lookup import STORED_FIELDS
+from tire_shell_ros.table.schema import STORED_FIELDS
 from tire_shell_ros.tire_file import load_tire
 
 H_MAX = 0.04

@@ -191,7 +191,7 @@ def structural(tmp_path_factory):
 
 
 def test_structural_file_round_trip_gives_the_same_lookups(structural):
-    from tire_shell_ros.table.sided import SidedTable
+    from tire_shell_ros.table.lookup import SidedTable
     table, path = structural
     loaded = TireTable.load(path, tire=load_tire('bias_ply_7.50x14'), loss_law='structural')
     assert isinstance(loaded, SidedTable)

@@ -8,8 +8,9 @@ the default table of a tire; ``TireTable.lookup`` interpolates every solution fi
 
 from tire_shell_ros.table.build import build_table, GridSpec
 from tire_shell_ros.table.cache import cache_path, default_table
-from tire_shell_ros.table.lookup import TableError, TireTable
-from tire_shell_ros.table.table_file import load_table, model_version, save_table
+from tire_shell_ros.table.lookup import load_table, TireTable
+from tire_shell_ros.table.schema import model_version, TableError
+from tire_shell_ros.table.table_file import save_table
 
 __all__ = [
     'build_table', 'cache_path', 'default_table', 'GridSpec', 'load_table', 'model_version',

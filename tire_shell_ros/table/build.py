@@ -10,7 +10,7 @@ Viscous law, one part ``rolling`` with both edges in every row:
    (``model.solve.virtual_onset_cos_theta0``), the origin of segment 2's coordinate;
 2. ``[H_c, H_max]`` patch, ``sqrt`` coordinate from H_v: the edges are near-linear in it.
 
-Structural law (``sided``): four parts, one per edge (forward, aft) and branch of |z̄|
+Structural law (``lookup.SidedTable``): four parts, one per edge (forward, aft) and branch of |z̄|
 (inner, outer), each cut once, at that edge's own onset: ``[0, onset)`` no contact,
 ``[onset, H_max]`` sqrt from the onset; plus the two-sided ``rest`` part for Ω = 0 exactly.
 
@@ -26,8 +26,14 @@ import time
 
 import numpy as np
 
-from tire_shell_ros.model import Flag, solve, STRUCTURAL, VISCOUS
+from tire_shell_ros.model import contact_patch, FIELD_UNITS, Flag, solve, STRUCTURAL, VISCOUS
 from tire_shell_ros.model.contact_patch import STRUCTURAL_INNER, STRUCTURAL_OUTER
+from tire_shell_ros.model.groups import dimensionless_groups
+from tire_shell_ros.model.solve import (
+    contact_onset_cos_theta0,
+    loss_coefficient,
+    virtual_onset_cos_theta0,
+)
 from tire_shell_ros.table.grid import (
     fill_empty_no_contact,
     GridPart,
@@ -36,10 +42,17 @@ from tire_shell_ros.table.grid import (
     ROWS_BELOW,
     uniform_axis,
 )
-from tire_shell_ros.table.lookup import PRESSURE_SCALED, STORED_FIELDS, TableError, TireTable
+from tire_shell_ros.table.lookup import make_table
+from tire_shell_ros.table.schema import (
+    EXACT_FIELDS,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    model_version,
+    PRESSURE_SCALED,
+    STORED_FIELDS,
+    TableError,
+)
 
-FORMAT_NAME = 'tire_shell_ros.lookup_table'
-FORMAT_VERSION = 3
 KMH = 1.0 / 3.6
 # How far (× a0) on its own side of an onset a segment's end node is evaluated.
 ONSET_GUARD = 1e-10
@@ -111,12 +124,6 @@ def _onset_raw(tire, omega, pressure, loss, side=+1):
     the forward side, whose structural loss term g·KA·|z̄| adds to Pθ(0+). On the aft side it
     subtracts, which is the same formula with the loss coefficient negated.
     """
-    try:
-        from tire_shell_ros.model.groups import dimensionless_groups
-        from tire_shell_ros.model.solve import contact_onset_cos_theta0, loss_coefficient
-    except ImportError:  # the model's helpers moved: use the public, clamped one
-        from tire_shell_ros.model import contact_onset_deflection
-        return contact_onset_deflection(tire, omega, pressure, loss=loss)
     groups = dimensionless_groups(tire, omega, pressure)
     coeff = side * loss_coefficient(tire, loss, omega, groups['CWA'])
     c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeff, loss)
@@ -140,8 +147,6 @@ def _bisect(predicate, lo, hi, steps):
 
 def _origin_raw(tire, omega, pressure):
     """Viscous law: the virtual onset H_v [m] below H_c, origin of the patch's sqrt coordinate."""
-    from tire_shell_ros.model.groups import dimensionless_groups
-    from tire_shell_ros.model.solve import virtual_onset_cos_theta0
     groups = dimensionless_groups(tire, omega, pressure)
     c_v = virtual_onset_cos_theta0(tire, groups['WA'], groups['PA'], groups['CWA'])
     return tire.outer_radius_m * (1.0 - c_v)
@@ -278,9 +283,6 @@ def _build_side_part(tire, side, branch, omega_nodes, omega_eval, pressure_nodes
     The maximum pressure is Pθ(0+) of the inner branch wherever there is contact (the peak is
     at the axle, the forward side's value there exceeding the aft's by 2·g·KA·(1 - cos θ0)).
     """
-    from tire_shell_ros.model import contact_patch
-    from tire_shell_ros.model.groups import dimensionless_groups
-    from tire_shell_ros.model.solve import loss_coefficient
     o, p = np.broadcast_arrays(omega_eval[:, None], pressure_nodes[None, :])
     boundaries, lower, upper = _side_limits(tire, o, p, side, branch, h_max, solve_fn)
     _names, nodes, maps, _bounds = segment_layout('side', spec)
@@ -337,7 +339,6 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
         The solver, ``model.solve`` (a stand-in only for tests of the builder itself).
 
     """
-    from tire_shell_ros.table.table_file import model_version
     if loss_law not in (VISCOUS, STRUCTURAL):
         raise TableError(f"loss_law must be 'viscous' or 'structural', not {loss_law!r}")
     spec = spec or GridSpec()
@@ -376,17 +377,8 @@ def part_kind(name):
     return 'side' if name in {n for n, _s, _b in SIDE_PARTS} else 'both'
 
 
-def make_table(header, tire, parts, path=None):
-    """Return the table for these parts: ``SidedTable`` for side parts, else ``TireTable``."""
-    if 'fwd_inner' in parts:
-        from tire_shell_ros.table.sided import SidedTable
-        return SidedTable(header, tire, parts, path=path)
-    return TireTable(header, tire, parts, path=path)
-
-
 def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count):
     """Return the self-describing JSON header (the checksum is added when saving)."""
-    from tire_shell_ros.model import FIELD_UNITS
     first = parts['rolling'] if 'rolling' in parts else parts['fwd_inner']
     layouts = {}
     for name, part in parts.items():
@@ -404,7 +396,7 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
         'loss_law': loss_law,
         'fields': list(STORED_FIELDS),
         'pressure_scaled_fields': list(PRESSURE_SCALED),
-        'exact_fields': ['omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'theta0'],
+        'exact_fields': list(EXACT_FIELDS),
         'units': {f: FIELD_UNITS.get(f, '') for f in STORED_FIELDS + ('flags',)},
         'flag_bits': {f.name: int(f.value) for f in Flag if f.value},
         'axes': {

@@ -15,16 +15,17 @@ import re
 import warnings
 
 from tire_shell_ros import paths
-from tire_shell_ros.table.build import build_table, FORMAT_VERSION, GridSpec
-from tire_shell_ros.table.lookup import TableError
-from tire_shell_ros.table.table_file import load_table, model_version, save_table
+from tire_shell_ros.model import Tire
+from tire_shell_ros.table.build import build_table, GridSpec
+from tire_shell_ros.table.lookup import load_table
+from tire_shell_ros.table.schema import FORMAT_VERSION, model_version, TableError
+from tire_shell_ros.table.table_file import save_table
+from tire_shell_ros.tire_file import load_tire, TireFileError
 
 
 def _resolve_tire(tire_name_or_path):
-    from tire_shell_ros.model import Tire
     if isinstance(tire_name_or_path, Tire):
         return tire_name_or_path
-    from tire_shell_ros.tire_file import load_tire, TireFileError
     try:
         return load_tire(tire_name_or_path)
     except TireFileError as exc:

@@ -3,23 +3,25 @@
 
 A table holds one or two grid parts (``GridPart``): ``rolling`` over the whole speed range
 and, for a loss law that is discontinuous at rest (structural damping acts at every speed above
-zero and not at Ω = 0, Eq. 56), a ``rest`` part used at exactly Ω = 0.
+zero and not at Ω = 0, Eq. 56), a ``rest`` part used at exactly Ω = 0. The structural law's
+table, ``SidedTable``, tabulates each patch edge on its own and combines them at lookup.
+``load_table`` makes the right one of the two from a file that ``table_file`` reads.
 """
 
 import math
+import os
+import pathlib
+from typing import Any, Literal, overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from tire_shell_ros.model import Flag, SOLUTION_FIELDS
-from tire_shell_ros.table import kernels
-from tire_shell_ros.table.grid import CHUNK
+from tire_shell_ros.model import Flag, SOLUTION_FIELDS, Tire
+from tire_shell_ros.model.groups import dimensionless_groups
+from tire_shell_ros.model.solve import structural_kink_cos_theta0
+from tire_shell_ros.table import kernels, table_file
+from tire_shell_ros.table.grid import CHUNK, GridPart
 
-# Fields computed exactly from the (clamped) inputs instead of interpolated.
-EXACT_FIELDS = ('omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'theta0')
-STORED_FIELDS = tuple(f for f in SOLUTION_FIELDS if f not in EXACT_FIELDS and f != 'flags')
-# Stored divided by the node's p0 and multiplied back by the query's: Eq. 53 makes load and
-# moment p0 times a function of the patch, so the quotient is much smoother across p0.
-PRESSURE_SCALED = ('load_N', 'drag_N', 'moment_Nm')
 # The first boundary above the no-contact segment: the forward contact onset.
 ONSET_BOUNDARY = 1
 
@@ -28,9 +30,8 @@ _INVALID = int(Flag.INPUT_INVALID)
 _REVERSED = int(Flag.REVERSED_ROTATION)
 _NO_CONTACT = int(Flag.NO_CONTACT)
 
-
-class TableError(Exception):
-    """A table file that cannot be used (names the file and what is wrong), or a bad request."""
+# What ``lookup`` returns: field -> array of the broadcast shape (numpy scalars for one point).
+Lookup = dict[str, Any]
 
 
 class TireTable:
@@ -44,18 +45,19 @@ class TireTable:
     tire : tire_shell_ros.model.Tire
         The tire the table was built for.
     parts : dict
-        ``{'rolling': GridPart, 'rest': GridPart or None}``.
+        ``{'rolling': GridPart}``, and ``'rest': GridPart`` for a loss law with a rest part.
     path : pathlib.Path, optional
         Where the table was loaded from.
 
     """
 
-    def __init__(self, header, tire, parts, path=None):
+    def __init__(self, header: dict[str, Any], tire: Tire, parts: dict[str, GridPart],
+                 path: pathlib.Path | None = None) -> None:
         self.header = header
         self.tire = tire
-        self.loss_law = header['loss_law']
+        self.loss_law: str = header['loss_law']
         self.path = path
-        self.fields = tuple(header['fields'])
+        self.fields: tuple[str, ...] = tuple(header['fields'])
         self.rolling = parts['rolling']
         self.rest = parts.get('rest')
         self.a0 = float(tire.outer_radius_m)
@@ -70,18 +72,18 @@ class TireTable:
         self._nan_row = np.full(len(self.fields), np.nan)
 
     @classmethod
-    def load(cls, path, *, tire=None, loss_law=None, check_model=True):
-        """Load and validate a table file; see ``table_file.load_table``."""
-        from tire_shell_ros.table.table_file import load_table
+    def load(cls, path: str | os.PathLike[str], *, tire: Tire | None = None,
+             loss_law: str | None = None, check_model: bool = True) -> 'TireTable':
+        """Load and validate a table file; see ``load_table``."""
         return load_table(path, tire=tire, loss_law=loss_law, check_model=check_model)
 
-    def save(self, path, *, overwrite=False):
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> None:
         """Write the table to ``path`` (.npz, no pickle); see ``table_file.save_table``."""
-        from tire_shell_ros.table.table_file import save_table
-        save_table(self, path, overwrite=overwrite)
+        table_file.save_table(self, path, overwrite=overwrite)
 
     # ---------------------------------------------------------------- lookup
-    def lookup(self, omega_rad_s, deflection_m, pressure_Pa=None):
+    def lookup(self, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
+               pressure_Pa: ArrayLike | None = None) -> Lookup:
         """
         Evaluate the table at operating points (broadcast arrays, or one scalar point).
 
@@ -261,7 +263,8 @@ class TireTable:
         return {name: out[name] for name in SOLUTION_FIELDS}
 
     # ---------------------------------------------------------------- inverse
-    def onset_deflection(self, omega_rad_s, pressure_Pa=None):
+    def onset_deflection(self, omega_rad_s: ArrayLike,
+                         pressure_Pa: ArrayLike | None = None) -> NDArray[np.float64]:
         """Deflection [m] at which the contact patch appears, interpolated from the table."""
         if pressure_Pa is None:
             pressure_Pa = self.tire.inflation_pressure_Pa
@@ -305,8 +308,23 @@ class TireTable:
                 out[index] = values
         return out
 
-    def deflection_for_load(self, load_N, omega_rad_s, pressure_Pa=None, *, return_flags=False,
-                            iterations=48):
+    @overload
+    def deflection_for_load(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                            pressure_Pa: ArrayLike | None = None, *,
+                            return_flags: Literal[False] = False,
+                            iterations: int = 48) -> NDArray[np.float64]: ...
+
+    @overload
+    def deflection_for_load(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                            pressure_Pa: ArrayLike | None = None, *, return_flags: Literal[True],
+                            iterations: int = 48
+                            ) -> tuple[NDArray[np.float64], NDArray[np.int64]]: ...
+
+    def deflection_for_load(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                            pressure_Pa: ArrayLike | None = None, *, return_flags: bool = False,
+                            iterations: int = 48
+                            ) -> NDArray[np.float64] | tuple[NDArray[np.float64],
+                                                             NDArray[np.int64]]:
         """
         Deflection H [m] that carries ``load_N`` at (Ω, p0): the table's own inverse.
 
@@ -369,7 +387,7 @@ class TireTable:
             return result, flags.reshape(shape)
         return result
 
-    def describe(self):
+    def describe(self) -> str:
         """One-paragraph summary: tire, loss law, axes and node counts."""
         h = self.header
         axes = h['axes']
@@ -379,6 +397,138 @@ class TireTable:
                 f"{axes['deflection']['max']:g} m ({self.rolling.rows} rows in "
                 f"{self.rolling.segments} segments), p0 {axes['pressure']['min']:g}.."
                 f"{axes['pressure']['max']:g} Pa ({axes['pressure']['count']} nodes)")
+
+
+# SidedTable: taken from the aft part; load, moment and drag are the sum of both parts; the
+# rest from the forward part.
+AFT_FIELDS = ('theta_aft', 'x_aft_m', 'shear_aft_N')
+SUMMED_FIELDS = ('load_N', 'drag_N', 'moment_Nm')
+
+
+class SidedTable(TireTable):
+    """
+    The structural law's table: each patch edge tabulated on its own, then combined.
+
+    The structural loss pressure g·KA·|z̄| (Eq. 63) has a kink at z̄ = 0, i.e. at θ = θ0
+    (Eq. 24). It makes the structural law's patch piecewise: where the patch exists at every
+    deflection (N > 8 + KA, high speed), both edges lie outside θ0 below the deflection H_k at
+    which they pass it together (``model.solve.structural_kink_cos_theta0``) and inside above;
+    elsewhere they lie inside. Each edge on each branch (|z̄| = -z̄ inside, +z̄ outside) is one
+    smooth function of (Ω, H, p0) that grows like sqrt(H - its own onset) across the whole
+    grid, but the two sides open at different deflections whose order swaps where N = 8 + KA,
+    and all onsets and H_k meet at H = 0 there: no one cut of the H axis fits both edges. So
+    the table holds four side parts (``fwd_inner``, ``aft_inner``, ``fwd_outer``,
+    ``aft_outer``), each a ``GridPart`` cut at its own onset only, and a lookup takes each edge
+    from its inner part at H >= H_k and its outer part below (H_k in closed form at the query),
+    then adds the sides' shares of Eq. 53 (load, moment, drag) and takes everything else from
+    the forward part. At Ω = 0 exactly the structural law has no loss: the two-sided ``rest``
+    part answers, as in ``TireTable``.
+
+    Same interface as ``TireTable``; ``rolling`` is the ``fwd_inner`` part (its axes, and its
+    onset boundary is where the patch appears) and ``parts`` holds all five.
+    """
+
+    def __init__(self, header: dict[str, Any], tire: Tire, parts: dict[str, GridPart],
+                 path: pathlib.Path | None = None) -> None:
+        base = {'rolling': parts['fwd_inner']}
+        if 'rest' in parts:
+            base['rest'] = parts['rest']
+        super().__init__(header, tire, base, path=path)
+        self.parts = dict(parts)
+        self._aft = [self.fields.index(f) for f in AFT_FIELDS]
+        self._summed = [self.fields.index(f) for f in SUMMED_FIELDS]
+        # WA = Ω̄²/α² is Ω² times, and PA = PO/α² is p0 times, a constant of the tire (Eqs.
+        # 14-18): one evaluation gives both, then a query costs two products.
+        unit = dimensionless_groups(tire, 1.0, 1.0)
+        self._wa_per_omega2, self._pa_per_pa = float(unit['WA']), float(unit['PA'])
+        self._ka = float(tire.KA)
+
+    def kink_deflection(self, omega: float | NDArray[np.float64],
+                        pressure: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
+        """Deflection H_k [m] at which both edges pass θ0 (< 0: none at H >= 0), as Ω's shape."""
+        c_k = structural_kink_cos_theta0(self._wa_per_omega2 * omega * omega, self._ka,
+                                         self._pa_per_pa * pressure)
+        return self.a0 * (1.0 - c_k)
+
+    def _rolling_values(self, o, h, p):
+        """Combine the forward and aft parts (inner at H >= H_k, outer below) at 1-D inputs."""
+        # Most points lie above the kink: every point through the inner parts, then the few
+        # below it again through the outer ones.
+        fwd, f_cell = self._evaluate(self.parts['fwd_inner'], o, h, p)
+        aft, a_cell = self._evaluate(self.parts['aft_inner'], o, h, p)
+        index = np.nonzero(h < self.kink_deflection(o, p))[0]
+        if index.size:
+            o_, h_, p_ = o[index], h[index], p[index]
+            fwd[index], f_cell[index] = self._evaluate(self.parts['fwd_outer'], o_, h_, p_)
+            aft[index], a_cell[index] = self._evaluate(self.parts['aft_outer'], o_, h_, p_)
+        fwd[:, self._aft] = aft[:, self._aft]
+        fwd[:, self._summed] += aft[:, self._summed]
+        # NO_CONTACT only where neither side has a patch; every other flag from either side.
+        cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
+        return fwd, cell
+
+    def _scalar_row(self, part, omega, deflection, pressure):
+        """Return both sides' parts at one clamped, valid point, combined as in a batch."""
+        if part is self.rest:
+            return self._point(part, omega, deflection, pressure)
+        branch = 'outer' if deflection < self.kink_deflection(omega, pressure) else 'inner'
+        fwd, f_cell = self._point(self.parts[f'fwd_{branch}'], omega, deflection, pressure)
+        aft, a_cell = self._point(self.parts[f'aft_{branch}'], omega, deflection, pressure)
+        row = fwd
+        row[self._aft] = aft[self._aft]
+        row[self._summed] += aft[self._summed]
+        cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
+        return row, cell
+
+    def _load_at(self, oc, hc, pc):
+        """Interpolated load [N] only (the inverse's inner loop)."""
+        return self._interpolate(oc, hc, pc)[0][:, self._load_index]
+
+    def describe(self) -> str:
+        """One-paragraph summary: tire, loss law, axes and node counts."""
+        return (super().describe() + f'; parts {", ".join(sorted(self.parts))} (each edge on '
+                'each branch of |z̄| on its own, combined at lookup)')
+
+
+def make_table(header: dict[str, Any], tire: Tire, parts: dict[str, GridPart],
+               path: pathlib.Path | None = None) -> TireTable:
+    """Return the table for these parts: ``SidedTable`` for side parts, else ``TireTable``."""
+    if 'fwd_inner' in parts:
+        return SidedTable(header, tire, parts, path=path)
+    return TireTable(header, tire, parts, path=path)
+
+
+def load_table(path: str | os.PathLike[str], *, tire: Tire | None = None,
+               loss_law: str | None = None, check_model: bool = True) -> TireTable:
+    """
+    Load and validate a table file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.npz`` table.
+    tire : tire_shell_ros.model.Tire, optional
+        When given, the table must have been built for exactly these constants.
+    loss_law : str, optional
+        When given, the table's loss law must be this one.
+    check_model : bool
+        Refuse a table built by another version of the model code (default).
+
+    Returns
+    -------
+    TireTable
+        A ``SidedTable`` for a structural-law file.
+
+    Raises
+    ------
+    TableError
+        Missing, truncated, foreign, wrong-version, edited (checksum) or mismatched file.
+
+    """
+    path = pathlib.Path(path)
+    header, table_tire, parts = table_file.read_table(path, tire=tire, loss_law=loss_law,
+                                                      check_model=check_model)
+    return make_table(header, table_tire, parts, path=path)
 
 
 def _clamp_numpy(om, H, p, o_min, o_max, h_min, h_max, p_min, p_max):

@@ -10,9 +10,12 @@ and ``rest``), ``P.omega_nodes``, ``P.pressure_nodes``, ``P.boundaries``, ``P.va
 The sha256 covers the header (without its ``sha256`` key, canonical JSON) and every array's
 name, dtype, shape and bytes, so an edited header or array is caught. Every problem found while
 loading is a ``TableError`` whose message names the file and what is wrong.
+
+This module knows the file, not the table classes: ``read_table`` returns a file's header, tire
+and parts, ``lookup.load_table`` makes the table of them, and ``save_table`` reads only a
+table's header and parts.
 """
 
-import functools
 import hashlib
 import io
 import json
@@ -25,31 +28,20 @@ import zipfile
 import numpy as np
 
 from tire_shell_ros.model import Tire
-from tire_shell_ros.table.build import FORMAT_NAME, FORMAT_VERSION, make_table
 from tire_shell_ros.table.grid import GridPart, SEGMENT_MAPS
-from tire_shell_ros.table.lookup import STORED_FIELDS, TableError
+from tire_shell_ros.table.schema import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    model_version,
+    STORED_FIELDS,
+    TableError,
+)
 
 ARRAYS = ('omega_nodes', 'pressure_nodes', 'boundaries', 'values', 'flags')
 # The part sets a table may have: viscous, and structural (one per edge and branch, and rest).
 PART_SETS = (['rolling'], ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer', 'rest'])
 _DTYPES = {'omega_nodes': '<f8', 'pressure_nodes': '<f8', 'boundaries': '<f8', 'values': '<f8',
            'flags': '<i8'}
-
-
-@functools.lru_cache(maxsize=1)
-def model_version():
-    """
-    Version of the model code: a hash of ``tire_shell_ros/model/*.py`` (16 hex digits).
-
-    Any change to the model's source makes older tables (and cache entries) stale.
-    """
-    from tire_shell_ros import model
-    digest = hashlib.sha256()
-    root = pathlib.Path(model.__file__).resolve().parent
-    for path in sorted(root.glob('*.py')):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
 
 
 def checksum(header, arrays):
@@ -234,9 +226,12 @@ def _same_tire(a, b):
     return True, None
 
 
-def load_table(path, *, tire=None, loss_law=None, check_model=True):
+def read_table(path, *, tire=None, loss_law=None, check_model=True):
     """
-    Load and validate a table file.
+    Read and validate a table file: the pieces a table is made of.
+
+    ``lookup.load_table`` (and ``TireTable.load``) turn them into the table; this module stays
+    below the table classes, so that they can read and write files without a circle.
 
     Parameters
     ----------
@@ -251,7 +246,12 @@ def load_table(path, *, tire=None, loss_law=None, check_model=True):
 
     Returns
     -------
-    TireTable
+    header : dict
+        The table's JSON header.
+    tire : tire_shell_ros.model.Tire
+        The tire the table was built for (from its header).
+    parts : dict
+        Part name -> ``GridPart``.
 
     Raises
     ------
@@ -287,4 +287,4 @@ def load_table(path, *, tire=None, loss_law=None, check_model=True):
         raise TableError(f'{path}: unknown table parts {header["parts"]} for the '
                          f'{header["loss_law"]!r} loss law (expected {expected})')
     parts = {name: _check_part(path, name, arrays, header) for name in header['parts']}
-    return make_table(header, table_tire, parts, path=path)
+    return header, table_tire, parts
