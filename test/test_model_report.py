@@ -1,13 +1,11 @@
 """The model against the report's own statements (sections IV-VII), one test each."""
 
-import math
-
 import numpy as np
 import pytest
 
 from tire_shell_ros.model import Flag, solve
 from tire_shell_ros.model.groups import deflection_from_theta0
-from tire_shell_ros.model.units import MPH_mps, PSI_Pa
+from tire_shell_ros.model.units import LBF_N, MPH_mps, PSI_Pa
 from tire_shell_ros.tire_file import load_tire
 
 THETA0 = 0.375   # the report's fixed deflection, Figs. 5-15
@@ -138,6 +136,6 @@ def test_no_contact_below_onset(bias):
 
 def test_load_about_the_report_magnitude(bias):
     """Sanity of units: a 7.50x14 at 24 psi and θ0 = 0.375 carries several hundred lbf."""
-    load_lbf = float(at_mph(bias, 0.0).load_N) / 4.4482216
+    load_lbf = float(at_mph(bias, 0.0).load_N) / LBF_N
+    # A NaN load fails this too: every comparison with NaN is false.
     assert 500 < load_lbf < 1500
-    assert math.isfinite(load_lbf)

@@ -4,7 +4,7 @@ import pytest
 import yaml
 
 from tire_shell_ros.model.units import INCH_m, PSI_Pa
-from tire_shell_ros.tire_file import load_tire, save_tire, TireFileError
+from tire_shell_ros.tire_file import load_tire, resolve_tire_path, save_tire, TireFileError
 
 
 def test_shipped_tires_carry_the_report_constants():
@@ -18,8 +18,7 @@ def test_shipped_tires_carry_the_report_constants():
 
 
 def write(tmp_path, mutate):
-    document = yaml.safe_load(open(load_tire.__globals__['resolve_tire_path'](
-        'bias_ply_7.50x14')).read())
+    document = yaml.safe_load(resolve_tire_path('bias_ply_7.50x14').read_text())
     mutate(document)
     path = tmp_path / 'tire.yaml'
     path.write_text(yaml.safe_dump(document))
