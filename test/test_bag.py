@@ -9,6 +9,7 @@ and by rosbag2 itself (shared test bags) are read by :class:`BagReader`.
 import json
 import pathlib
 
+from hypothesis import given, settings, strategies as st
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -18,7 +19,13 @@ from rosbags.typesys import get_typestore, Stores
 import yaml
 
 from tire_shell_ros.bag import BagError, BagExistsError, BagReader, BagWriter, ros_schema_text
-from tire_shell_ros.bag.cdr import decode_float64, encode_float64
+from tire_shell_ros.bag.cdr import (
+    decode_float64,
+    decode_joint_velocity,
+    encode_float64,
+    read_float64,
+    read_joint_velocity,
+)
 from tire_shell_ros.bag.schemas import type_hash
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -277,6 +284,45 @@ def test_float64_cdr_helpers_match_rosbags():
     big_endian = TYPESTORE.serialize_cdr(TYPESTORE.types['std_msgs/msg/Float64'](data=2.5),
                                          'std_msgs/msg/Float64', little_endian=False)
     assert decode_float64([big_endian]).tolist() == [2.5]
+
+
+def test_float64_fast_reader_agrees_with_the_decoder():
+    datas = encode_float64([0.0, -1.5, 1e300, float('inf')])
+    assert [read_float64(d) for d in datas] == decode_float64(datas).tolist()
+
+
+_JOINT_NAMES = st.text(st.sampled_from('abz_0é'), max_size=6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 999_999_999), st.text('fxy', max_size=7),
+       st.lists(_JOINT_NAMES, max_size=4), st.lists(st.floats(width=64), max_size=4),
+       st.lists(st.floats(width=64), max_size=4), _JOINT_NAMES)
+def test_joint_state_fast_reader_agrees_with_the_validating_decoder(
+        sec, nanosec, frame_id, names, position, velocity, joint):
+    """The node's reader and the bags' decoder, on bytes from an independent serializer."""
+    types = TYPESTORE.types
+    msg = types['sensor_msgs/msg/JointState'](
+        header=types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+            frame_id=frame_id),
+        name=names, position=np.array(position), velocity=np.array(velocity),
+        effort=np.array([], dtype=np.float64))
+    has = joint in names and names.index(joint) < len(velocity)
+    for little_endian in (True, False):
+        data = bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState',
+                                             little_endian=little_endian))
+        stamps, values, found = decode_joint_velocity([data], joint)
+        assert found.tolist() == [has] and stamps.tolist() == [sec * 1_000_000_000 + nanosec]
+        fast = read_joint_velocity(data, joint.encode())
+        # The fast reader takes little endian only and otherwise leaves the message alone.
+        assert (fast is not None) == (has and little_endian)
+        if has:
+            expected = velocity[names.index(joint)]
+            np.testing.assert_array_equal(values, [expected])
+            if fast is not None:
+                assert fast[:2] == (sec, nanosec)
+                np.testing.assert_array_equal([fast[2]], [expected])
 
 
 def test_reads_bags_written_by_rosbags(tmp_path):

@@ -1,7 +1,7 @@
 """
 The wheels in one process (``tire_shell_wheels``) and the node's serialized-input path.
 
-- The CDR readers (``node.cdr_in``) against an independent serializer (rosbags, which writes
+- The CDR readers (``bag.cdr``) against an independent serializer (rosbags, which writes
   the bytes a DDS publisher sends): same stamp and velocity, or None (then the node takes the
   object path), never a wrong value.
 - The callbacks on serialized messages give exactly the outputs, statuses and counters of the
@@ -42,7 +42,8 @@ from node_harness import (
     ros_env,
     temp_dir,
 )
-from tire_shell_ros.node import cdr_in, tire_shell_node
+from tire_shell_ros.bag import cdr
+from tire_shell_ros.node import tire_shell_node
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _JS = TYPESTORE.types['sensor_msgs/msg/JointState']
@@ -68,28 +69,28 @@ def _rosbags_joint_state(sec, nanosec, frame_id, joint_names, position, velocity
 def test_joint_state_reader_matches_an_independent_serializer(
         sec, nanosec, frame_id, joint_names, position, velocity, effort, joint):
     data = _rosbags_joint_state(sec, nanosec, frame_id, joint_names, position, velocity, effort)
-    found = cdr_in.joint_velocity(data, joint.encode())
+    found = cdr.read_joint_velocity(data, joint.encode())
     if joint in joint_names and joint_names.index(joint) < len(velocity):
         assert found == (sec, nanosec, velocity[joint_names.index(joint)])
     else:
         assert found is None
     # What rclpy's serialize_message returns may carry spare bytes: read right, or not at all.
     padded = serialize_message(deserialize_message(data, JointState))
-    assert cdr_in.joint_velocity(padded, joint.encode()) in (found, None)
+    assert cdr.read_joint_velocity(padded, joint.encode()) in (found, None)
     # Big endian (or anything not plain little-endian CDR) goes the object path.
-    assert cdr_in.joint_velocity(b'\x00\x00' + data[2:], joint.encode()) is None
+    assert cdr.read_joint_velocity(b'\x00\x00' + data[2:], joint.encode()) is None
     # A truncated message is never read.
     for cut in (0, 4, len(data) // 2, len(data) - 4):
-        assert cdr_in.joint_velocity(data[:cut], joint.encode()) is None
+        assert cdr.read_joint_velocity(data[:cut], joint.encode()) is None
 
 
 @given(st.floats(width=64))
 def test_float64_reader_matches_an_independent_serializer(value):
     data = bytes(TYPESTORE.serialize_cdr(_F64(data=value), 'std_msgs/msg/Float64'))
-    read = cdr_in.float64(data)
+    read = cdr.read_float64(data)
     assert read == value or (read != read and value != value)
-    assert cdr_in.float64(b'\x00\x00\x00\x00' + struct.pack('>d', value)) is None
-    assert cdr_in.float64(data[:8]) is None
+    assert cdr.read_float64(b'\x00\x00\x00\x00' + struct.pack('>d', value)) is None
+    assert cdr.read_float64(data[:8]) is None
 
 
 # --------------------------------------------------- serialized path == object path, in-process

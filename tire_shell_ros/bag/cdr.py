@@ -1,12 +1,25 @@
 """
-CDR for the input messages the tire tools read: std_msgs/Float64 and sensor_msgs/JointState.
+CDR of the input messages the tire tools read: std_msgs/Float64 and sensor_msgs/JointState.
 
-Float64 decodes vectorized; JointState message by message (variable length), keeping the
-header stamp and one joint's velocity.
+One module for the live node and for bags, two paths side by side:
 
-A CDR message starts with a 4-byte encapsulation header: ``00 01 00 00`` little endian (what
-every ROS 2 RMW here emits), ``00 00 00 00`` big endian. std_msgs/Float64 is that header plus one
-float64, 12 bytes in all.
+- fast, one message (:func:`read_float64`, :func:`read_joint_velocity`): what the node calls
+  per received message. rclpy turns a message into a Python object field by field, which costs
+  more than everything else the node does per message (about 40 µs for a JointState and a
+  Float64, against about 3 µs to read the two values out of the bytes). These readers take only
+  little-endian plain CDR and return None for anything else (big endian, a JointState without
+  the joint, a malformed message), and the node then deserializes with rclpy, so its behaviour
+  and error messages are those of the message objects.
+- validating, many messages (:func:`decode_float64`, :func:`decode_joint_velocity`): what
+  offline processing calls on a bag's topic. Either endianness; a malformed message raises
+  :class:`~tire_shell_ros.bag.errors.BagFormatError` naming the message.
+
+Layout (plain CDR, XCDR1; alignment counted from the end of the 4-byte encapsulation header,
+``00 01 00 00`` little endian, ``00 00 00 00`` big endian): std_msgs/Float64 is the header and
+one float64, 12 bytes in all; sensor_msgs/JointState is the std_msgs/Header (int32 sec, uint32
+nanosec, string frame_id), then ``name`` (uint32 count, then per string uint32 length incl. the
+NUL, the bytes, aligned to 4) and ``position``, ``velocity``, ``effort`` (uint32 count, then the
+float64s aligned to 8 when there are any).
 """
 
 import struct
@@ -18,6 +31,9 @@ from tire_shell_ros.bag.errors import BagFormatError
 CDR_LE = b'\x00\x01\x00\x00'
 CDR_BE = b'\x00\x00\x00\x00'
 _FLOAT64_DTYPE = np.dtype([('header', 'V4'), ('data', '<f8')])
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_F64 = struct.Struct('<d')
 
 
 def encode_float64(values):
@@ -42,6 +58,77 @@ def encode_float64(values):
     raw = packed.tobytes()
     return [raw[i:i + 12] for i in range(0, len(raw), 12)]
 
+
+# -- fast path: one message, little-endian plain CDR, None for anything else ----------------------
+
+def read_float64(data):
+    """Return the value of a std_msgs/Float64 in little-endian CDR, or None for anything else."""
+    if len(data) >= 12 and data[0] == 0 and data[1] == 1:
+        return _F64.unpack_from(data, 4)[0]
+    return None
+
+
+def read_joint_velocity(data, joint):
+    """
+    Read the header stamp and one joint's velocity from a sensor_msgs/JointState.
+
+    Parameters
+    ----------
+    data : bytes
+        The serialized message.
+    joint : bytes
+        The joint's name, UTF-8 encoded.
+
+    Returns
+    -------
+    tuple of (int, int, float) or None
+        ``(sec, nanosec, velocity)`` for the first entry of ``name`` equal to ``joint``; None
+        when the message is not a well-formed little-endian CDR JointState, has no such joint
+        or no velocity for it.
+
+    """
+    size = len(data)
+    if size < 28 or data[0] != 0 or data[1] != 1:
+        return None
+    unpack = _U32.unpack_from
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        pos = 16 + unpack(data, 12)[0]                  # frame_id: length, bytes
+        pos += -pos % 4
+        count = unpack(data, pos)[0]
+        pos += 4
+        if count > size:
+            return None
+        index = -1
+        wanted = len(joint) + 1
+        for i in range(count):
+            pos += -pos % 4
+            length = unpack(data, pos)[0]
+            pos += 4
+            if index < 0 and length == wanted and data[pos:pos + length - 1] == joint:
+                index = i
+            pos += length
+        starts = []
+        for _field in range(3):                          # position, velocity, effort
+            pos += -pos % 4
+            n = unpack(data, pos)[0]
+            pos += 4
+            if n:
+                pos += -(pos - 4) % 8
+            starts.append((pos, n))
+            pos += 8 * n
+    except struct.error:
+        return None
+    # The whole message read, up to at most the 3 bytes of final padding.
+    if not 0 <= size - pos < 4 or index < 0:
+        return None
+    start, n = starts[1]
+    if index >= n:
+        return None
+    return sec, nanosec, _F64.unpack_from(data, start + 8 * index)[0]
+
+
+# -- validating path: many messages, either endianness, errors name the message -------------------
 
 def decode_float64(datas, where='messages'):
     """

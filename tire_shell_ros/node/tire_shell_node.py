@@ -30,8 +30,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from tire_shell_ros import output_policy as policy
+from tire_shell_ros.bag import cdr
 from tire_shell_ros.model.flags import Flag, flag_names
-from tire_shell_ros.node import cdr_in, diagnostics, parameters
+from tire_shell_ros.node import diagnostics, parameters
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
 from tire_shell_ros.node.recorder import Recorder, ros_type_name, unique_bag_path
 from tire_shell_ros.node.runner import run_nodes, StartupError
@@ -179,7 +180,7 @@ class TireShellNode(Node):
         self.state_pub = self.create_publisher(Float64MultiArray, 'tire_state', qos)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Inputs arrive as CDR bytes (raw): reading the values out of them costs a tenth of
-        # what rclpy's conversion to message objects does (cdr_in); the on_* methods below
+        # what rclpy's conversion to message objects does (bag/cdr.py); the on_* methods below
         # take message objects and are the same logic.
         self._joint_key = config.wheel_joint.encode()
         if config.wheel_speed_source == 'joint_state':
@@ -380,7 +381,7 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
-        value = cdr_in.float64(data)
+        value = cdr.read_float64(data)
         if value is None:
             value = deserialize_message(data, Float64).data
         self._take_speed(value, now_ns, None)
@@ -391,7 +392,7 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['wheel_speed'], _JOINT_STATE_TYPE, data, now_ns)
-        found = cdr_in.joint_velocity(data, self._joint_key)
+        found = cdr.read_joint_velocity(data, self._joint_key)
         if found is None:
             # Big endian, or no velocity for the joint: the object path says what is wrong.
             self._take_joint_state(deserialize_message(data, JointState), now_ns)
@@ -430,7 +431,7 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
-        value = cdr_in.float64(data)
+        value = cdr.read_float64(data)
         if value is None:
             value = deserialize_message(data, Float64).data
         self.inputs['deflection'].update(value, now_ns)
@@ -441,7 +442,7 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['inflation_pressure'], _FLOAT64_TYPE, data, now_ns)
-        value = cdr_in.float64(data)
+        value = cdr.read_float64(data)
         if value is None:
             value = deserialize_message(data, Float64).data
         self.inputs['inflation_pressure'].update(value, now_ns)
