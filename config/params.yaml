@@ -11,8 +11,9 @@
     table_path: ''
     # Shell damping law: viscous | structural.
     loss_law: 'viscous'
-    # Inflation pressure p0 [Pa] (24 psi), used while no fresh inflation_pressure message.
-    inflation_pressure: 165474.0
+    # Inflation pressure p0 [Pa], used while no fresh inflation_pressure message; 0.0: the
+    # tire file's own (the shipped tires: 24 psi). `tire-shell process --pressure` alike.
+    inflation_pressure: 0.0
     # frame_id of tire_wrench (wheel frame at the axle, REP 103 axes).
     frame_id: 'wheel'
     # on_input: one output per wheel-speed message | rate: at publish_rate.

@@ -292,3 +292,11 @@ def status_level(status):
 def temp_dir(prefix='tire_shell_node_'):
     """Return a new temporary directory path."""
     return pathlib.Path(tempfile.mkdtemp(prefix=prefix))
+
+
+def status_stamp_ns(arrays, status):
+    """Return the header stamp [ns] of the received array that holds ``status``, or None."""
+    for array in arrays:
+        if any(entry is status for entry in array.status):
+            return array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
+    return None

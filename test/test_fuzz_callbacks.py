@@ -9,7 +9,8 @@ Node: a real ``TireShellNode`` in this process (its own rclpy Context), its publ
 for collectors that serialize each message as rclpy would (so what is checked is what would go
 on the wire), and a fake clock (node time and the wall clock its diagnostics throttle uses), so
 staleness and every status change are deterministic. Hypothesis drives sequences of inputs on
-``on_wheel_speed``, ``on_deflection``, ``on_inflation_pressure`` and ``on_joint_state`` plus
+``on_wheel_speed_cdr``, ``on_deflection_cdr``, ``on_inflation_pressure_cdr`` and
+``on_joint_state_cdr`` (the CDR bytes the subscriptions deliver) plus
 clock steps and diagnostics timer ticks, and after every step checks: no exception reached the
 node's guard (no ``internal`` condition), no NaN/Inf in a published wrench or patch, NaN in a
 published state only with flags, every input that gave no output left an ERROR/WARN status
@@ -32,7 +33,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.node import tire_shell_node
-from tire_shell_ros.node.diagnostics import ERROR, OK
+from tire_shell_ros.output_policy import ERROR, OK
 from tire_shell_ros.outputs import PATCH_FIELDS, REQUIRED_FINITE, STATE_FIELDS
 from tire_shell_ros.table import default_table
 
@@ -249,25 +250,29 @@ def _check_outputs(rig, start):
 
 
 def _culprits(rig, kind):
-    """Topics whose name a rejection message may give: the inputs, or the model's point."""
+    """What a rejection after a ``kind`` message may name: an input's topic, or the model."""
     topics = rig.node.topics
-    return (topics['wheel_speed'], topics['deflection'], topics['inflation_pressure'],
-            'no finite solution', f'joint {JOINT!r}')
+    others = (topics['deflection'], topics['inflation_pressure'], 'no finite solution')
+    if kind == 'joint_state':
+        # topics['wheel_speed'] is the JointState topic in this mode.
+        return (topics['wheel_speed'], f'joint {JOINT!r}', *others)
+    return (topics['wheel_speed'], *others)
 
 
 def _send(rig, kind, value):
+    """Deliver one message as the subscriptions do: its CDR bytes to the raw callback."""
     node = rig.node
     if kind == 'wheel_speed':
-        node.on_wheel_speed(Float64(data=value))
+        node.on_wheel_speed_cdr(serialize_message(Float64(data=value)))
     elif kind == 'deflection':
-        node.on_deflection(Float64(data=value))
+        node.on_deflection_cdr(serialize_message(Float64(data=value)))
     elif kind == 'inflation_pressure':
-        node.on_inflation_pressure(Float64(data=value))
+        node.on_inflation_pressure_cdr(serialize_message(Float64(data=value)))
     elif kind == 'joint_state':
         names, velocities, (sec, nanosec) = value
         msg = JointState(name=names, velocity=velocities)
         msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        node.on_joint_state(msg)
+        node.on_joint_state_cdr(serialize_message(msg))
     elif kind == 'diagnostics_timer':
         node.on_diagnostics_timer()
 

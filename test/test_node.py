@@ -4,6 +4,11 @@ tire_shell_node end to end: a real node in a child process, real rclpy here.
 One node (namespace /tn) serves the whole module; each test puts it in a known state with good
 inputs first. Outputs are compared with the direct model solve within the table's accuracy
 (load 0.5 %, drag 0.5 % or 0.5 N, edges 1e-3 rad).
+
+Nothing here is ordered or concluded by a sleep: the node's /diagnostics (10 Hz here) count
+every input it received and every evaluation with and without output, so a test waits until
+the node has a message before it sends the next one, and "no output" is read from the node's
+own counts once it has evaluated the input.
 """
 
 import math
@@ -14,7 +19,14 @@ from geometry_msgs.msg import WrenchStamped
 import pytest
 from std_msgs.msg import Float64, Float64MultiArray
 
-from node_harness import diagnostic_statuses, Peer, start_node, status_level, temp_dir
+from node_harness import (
+    diagnostic_statuses,
+    Peer,
+    start_node,
+    status_level,
+    status_stamp_ns,
+    temp_dir,
+)
 from tire_shell_ros.model import solve
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.outputs import PATCH_FIELDS, STATE_FIELDS
@@ -22,7 +34,8 @@ from tire_shell_ros.tire_file import load_tire
 
 NS = '/tn'
 NODE = f'{NS}/tire_shell_node'
-PRESSURE_PA = 165474.0
+# With inflation_pressure left at 0, the node uses the tire file's own pressure.
+PRESSURE_PA = load_tire('bias_ply_7.50x14').inflation_pressure_Pa
 # Long enough for the 1 s periodic status to arrive before the inputs go stale.
 STALE_TIMEOUT_S = 2.0
 
@@ -53,19 +66,61 @@ class Wheel:
             if (len(self.wrenches), len(self.patches), len(self.states)) == before:
                 return
 
+    def _counts(self, status):
+        return {kv.key: kv.value for kv in status.values}
+
+    def fresh_counts(self, timeout=10.0):
+        """Return the key values of a status the node built after this call began."""
+        mark_ns = self.peer.node.get_clock().now().nanoseconds
+
+        def fresh():
+            for status in reversed(diagnostic_statuses(self.diagnostics, NODE)):
+                stamp = status_stamp_ns(self.diagnostics, status)
+                if stamp is not None and stamp > mark_ns:
+                    return self._counts(status)
+            return None
+        assert self.peer.spin_until(lambda: fresh() is not None, timeout), 'no fresh status'
+        return fresh()
+
+    def wait_count(self, key, at_least, timeout=10.0):
+        """Wait until the node's status counts ``key`` >= ``at_least``; return the values."""
+        def reached():
+            for status in reversed(diagnostic_statuses(self.diagnostics, NODE)):
+                values = self._counts(status)
+                if int(values.get(key, -1)) >= at_least:
+                    return values
+            return None
+        assert self.peer.spin_until(lambda: reached() is not None, timeout), \
+            f'the node never counted {key} >= {at_least}'
+        return reached()
+
+    def deliver(self, publisher, msg, key):
+        """Publish ``msg`` and wait until the node counts it under ``key``."""
+        before = int(self.fresh_counts()[key])
+        publisher.publish(msg)
+        self.wait_count(key, before + 1)
+
     def send(self, omega_rad_s, deflection_m, expect_output=True):
-        """Publish a deflection then a wheel speed; wait for the three outputs if expected."""
+        """
+        Publish a deflection, then (once the node has it) a wheel speed.
+
+        Returns the three outputs, or (``expect_output`` False) asserts from the node's own
+        counts that the speed was evaluated without output.
+        """
         self.drain()
         self.clear()
-        self.deflection.publish(Float64(data=float(deflection_m)))
-        # The deflection must be in before the speed triggers the evaluation.
-        self.peer.spin_for(0.05)
+        self.deliver(self.deflection, Float64(data=float(deflection_m)), 'deflection_received')
+        before = self.fresh_counts()
         self.speed.publish(Float64(data=float(omega_rad_s)))
         if expect_output:
             assert self.peer.spin_until(
                 lambda: self.wrenches and self.patches and self.states, 15.0), \
                 'no output from the node'
             return self.wrenches[-1], self.patches[-1], self.states[-1]
+        after = self.wait_count('inputs_without_output',
+                                int(before['inputs_without_output']) + 1)
+        assert after['outputs_published'] == before['outputs_published'], after
+        assert not self.wrenches and not self.states
         return None
 
     def status_matching(self, level, *words, timeout=5.0):
@@ -85,7 +140,7 @@ class Wheel:
 def wheel():
     log_dir = temp_dir()
     node = start_node(log_dir, namespace=NS, params={
-        'stale_timeout': STALE_TIMEOUT_S, 'frame_id': 'tn_wheel'})
+        'stale_timeout': STALE_TIMEOUT_S, 'frame_id': 'tn_wheel', 'diagnostics_period': 0.05})
     peer = Peer()
     handles = Wheel(peer)
     try:
@@ -139,8 +194,7 @@ def test_outputs_match_the_direct_solve(wheel):
 
 
 def test_pressure_topic_replaces_the_parameter(wheel):
-    wheel.pressure.publish(Float64(data=200000.0))
-    wheel.peer.spin_for(0.05)
+    wheel.deliver(wheel.pressure, Float64(data=200000.0), 'inflation_pressure_received')
     _wrench, _patch, state = wheel.send(30.0, 0.02)
     fields = dict(zip(STATE_FIELDS, state.data))
     assert fields['pressure_Pa'] == pytest.approx(200000.0)
@@ -168,16 +222,12 @@ def test_non_finite_deflection_gives_error_and_no_output(wheel, bad):
 def test_non_finite_speed_gives_error_and_no_output(wheel):
     wheel.send(math.nan, 0.02, expect_output=False)
     wheel.status_matching(2, 'wheel_speed', 'nan')
-    wheel.peer.spin_for(0.2)
-    assert not wheel.wrenches
 
 
 def test_negative_deflection_gives_error_and_no_output(wheel):
     wheel.send(30.0, -0.004, expect_output=False)
     status = wheel.status_matching(2, 'deflection', '< 0')
     assert 'H >= 0' in status.message
-    wheel.peer.spin_for(0.2)
-    assert not wheel.wrenches
 
 
 def test_speed_outside_the_table_is_clamped_and_flagged(wheel):
@@ -190,19 +240,15 @@ def test_speed_outside_the_table_is_clamped_and_flagged(wheel):
 
 
 def test_pressure_outside_the_table_is_clamped_and_flagged(wheel):
-    wheel.pressure.publish(Float64(data=5.0e6))
-    wheel.peer.spin_for(0.05)
+    wheel.deliver(wheel.pressure, Float64(data=5.0e6), 'inflation_pressure_received')
     _wrench, _patch, state = wheel.send(30.0, 0.02)
     fields = dict(zip(STATE_FIELDS, state.data))
     assert int(fields['flags']) & int(Flag.OUT_OF_TABLE)
     assert fields['pressure_Pa'] < 5.0e6
     wheel.status_matching(1, 'outside the table')
-    wheel.pressure.publish(Float64(data=math.nan))
-    wheel.peer.spin_for(0.05)
+    wheel.deliver(wheel.pressure, Float64(data=math.nan), 'inflation_pressure_received')
     wheel.send(30.0, 0.02, expect_output=False)
     wheel.status_matching(2, 'inflation_pressure', 'no output')
-    wheel.peer.spin_for(0.2)
-    assert not wheel.wrenches
     # Let the bad pressure go stale so the later tests use the parameter.
     wheel.peer.spin_for(STALE_TIMEOUT_S + 0.2)
 
@@ -210,11 +256,13 @@ def test_pressure_outside_the_table_is_clamped_and_flagged(wheel):
 def test_stale_deflection_stops_the_outputs(wheel):
     wheel.send(30.0, 0.02)
     wheel.clear()
-    wheel.peer.spin_for(STALE_TIMEOUT_S + 0.3)
+    wheel.peer.spin_for(STALE_TIMEOUT_S + 0.3)    # the deflection ages on the node's clock
+    before = wheel.fresh_counts()
     wheel.speed.publish(Float64(data=30.0))
     status = wheel.status_matching(2, 'deflection', 'stale')
     assert 'stale_timeout' in status.message
-    wheel.peer.spin_for(0.2)
+    after = wheel.wait_count('inputs_without_output', int(before['inputs_without_output']) + 1)
+    assert after['outputs_published'] == before['outputs_published']
     assert not wheel.wrenches
 
 
@@ -234,7 +282,7 @@ def test_reversed_rotation_flips_drag_and_moment(wheel):
     ('tire', 'no_such_tire', 'unknown tire'),
     ('table_path', '/nonexistent/table.npz', 'table_path'),
     ('publish_mode', 'sometimes', 'on_input, rate'),
-    ('stale_timeout', 0.0, ''),
+    ('stale_timeout', 0.0, 'stale_timeout out of range'),
 ])
 def test_bad_parameter_is_rejected_and_the_old_value_kept(wheel, name, value, words):
     (result,) = wheel.peer.set_parameters(NODE, {name: value})
@@ -257,7 +305,7 @@ def test_good_parameter_change_takes_effect(wheel):
         _wrench, _patch, state = wheel.send(30.0, 0.02)
         assert dict(zip(STATE_FIELDS, state.data))['pressure_Pa'] == pytest.approx(180000.0)
     finally:
-        wheel.peer.set_parameters(NODE, {'inflation_pressure': PRESSURE_PA})
+        wheel.peer.set_parameters(NODE, {'inflation_pressure': 0.0})
 
 
 def test_table_reload_keeps_the_old_table_on_failure(wheel, tmp_path):

@@ -10,23 +10,23 @@ message on. Each wheel is processed in one vectorized pass: the
 inputs in effect at every wheel-speed message (the node's ``on_input`` mode), one table lookup
 for all of them, one template-based CDR encoding per output topic, one batch write.
 
-The rules are the node's (``tire_shell_ros.node``, the README), so the values equal a
-replay through it:
+The rules are the node's, from the one module that decides them (``output_policy``, the
+README's bad-input table), so the values equal a replay through it:
 
 - an output per wheel-speed message, stamped (header and log time) with that message's log time
   (a replay's ``/clock`` gives the node that time, to the clock's publishing period); from a
   JointState, the header stamp is its stamp (log time where the stamp is zero) and the log
   time is the JointState's log time;
-- no output for a JointState without a velocity for the wheel joint;
-- no output before the first deflection, for a non-finite wheel speed or deflection, a negative
-  deflection, a deflection older than ``stale_timeout`` (measured from the wheel-speed message),
-  a non-finite or non-positive pressure from the topic, or a point without a finite solution
-  (``outputs.REQUIRED_FINITE``);
-- a pressure message older than ``stale_timeout`` gives way to the ``inflation_pressure``
-  default, and the output is flagged STALE_INPUT;
+- no output where ``output_policy.series_conditions`` finds a condition that stops outputs (no
+  deflection yet, a non-finite input, a negative or stale deflection (its age measured from the
+  wheel-speed message), a pressure message <= 0 Pa, a JointState without the wheel joint, no
+  finite solution);
+- a pressure message older than ``stale_timeout`` gives way to the fallback pressure (the
+  ``inflation_pressure`` option, else the tire file's), and the output is flagged STALE_INPUT;
 - inputs outside the table are clamped and flagged OUT_OF_TABLE (never extrapolated);
-- ``/diagnostics`` once a second per wheel, summarizing the flags and dropped inputs of that
-  second (the node publishes its own on change and at 1 Hz; their texts differ).
+- ``/diagnostics`` once a second per wheel, under the node's status name, at the worst level
+  the node's status had at that second's inputs, counting the inputs per condition (the node
+  publishes its own on change and at 1 Hz, with a text per condition).
 """
 
 import dataclasses
@@ -34,6 +34,7 @@ import time
 
 import numpy as np
 
+from tire_shell_ros import output_policy
 from tire_shell_ros.bag.cdr import decode_float64, decode_joint_velocity
 from tire_shell_ros.bag.errors import BagError
 from tire_shell_ros.bag.reader import BagReader
@@ -56,18 +57,12 @@ INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
 JOINT_STATES = 'joint_states'
 SECOND_NS = 1_000_000_000
 
-# Flags that make a diagnostic WARN / ERROR rather than OK.
-WARN_FLAGS = (Flag.OUT_OF_TABLE | Flag.STALE_INPUT | Flag.NEAR_CRITICAL_SPEED
-              | Flag.PAST_CRITICAL_SPEED | Flag.WEAK_WAVE_DECAY | Flag.REVERSED_ROTATION
-              | Flag.OVERDAMPED_WAVE)
-ERROR_FLAGS = Flag.INPUT_INVALID | Flag.EDGE_NOT_FOUND | Flag.SHELL_UNSTABLE
-
 
 @dataclasses.dataclass
 class ProcessOptions:
     """What a node on the replay would have been configured with (its parameter names)."""
 
-    inflation_pressure: float = float('nan')   # [Pa]; NaN: the tire's default
+    inflation_pressure: float = 0.0            # [Pa]; 0: the tire file's own
     stale_timeout: float = 0.5                 # [s]
     frame_id: str = ''                          # '' : '<wheel>_wheel' (e.g. fl_wheel)
     compression: str = 'zstd'
@@ -140,7 +135,8 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
     -------
     dict
         ``stamps_ns`` (log times) and ``header_stamps_ns`` of the published outputs and
-        ``fields`` {name: array};
+        ``fields`` {name: array}; for every wheel-speed message, ``input_stamps_ns``, its
+        status ``levels`` (``output_policy``) and ``conditions`` {name: bool array};
         ``skipped_stamps_ns`` of the wheel-speed messages that gave no output and ``skipped``,
         their counts per reason.
 
@@ -152,11 +148,11 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
     has_defl = i_defl >= 0
     H = np.where(has_defl, defl[np.maximum(i_defl, 0)], np.nan)
     defl_stale = has_defl & (t_speed - t_defl[np.maximum(i_defl, 0)] > stale_ns)
-    default_p = (options.inflation_pressure if np.isfinite(options.inflation_pressure)
-                 else table.tire.inflation_pressure_Pa)
-    p0 = np.full(t_speed.shape, float(default_p))
+    p0 = np.full(t_speed.shape, output_policy.fallback_pressure_Pa(
+        options.inflation_pressure, table.tire))
     extra = np.zeros(t_speed.shape, dtype=np.int64)
-    bad_pressure = np.zeros(t_speed.shape, dtype=bool)
+    fresh = stale = np.zeros(t_speed.shape, dtype=bool)
+    topic_p = p0
     if pressure is not None and len(pressure[0]):
         t_p, values = pressure
         i_p = _latest(t_p, t_speed)
@@ -165,37 +161,58 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
         topic_p = values[np.maximum(i_p, 0)]
         p0 = np.where(fresh, topic_p, p0)
         extra = np.where(stale, int(Flag.STALE_INPUT), 0)
-        bad_pressure = fresh & ~(np.isfinite(topic_p) & (topic_p > 0.0))
-    bad_input = ~np.isfinite(omega) | ~np.isfinite(H) | (H < 0.0) | bad_pressure
     result = table.lookup(omega, H, p0)
     flags = np.asarray(result['flags'], dtype=np.int64) | extra
     solved = np.ones(t_speed.shape, dtype=bool)
     for name in REQUIRED_FINITE:
         solved &= np.isfinite(np.asarray(result[name], dtype=float))
     header_ns = t_speed
-    has_joint = np.ones(t_speed.shape, dtype=bool)
+    has_joint = None
     if joint is not None:
         stamps_ns, has_joint = joint
         header_ns = np.where(stamps_ns != 0, stamps_ns, t_speed)
-    usable = has_joint & has_defl
-    publish = usable & ~defl_stale & ~bad_input & solved
+    conditions = output_policy.series_conditions(
+        omega, H, has_defl, defl_stale, fresh, stale, topic_p, solved, flags,
+        has_joint=has_joint)
+    publish = output_policy.published_mask(conditions)
     fields = {name: np.asarray(result[name], dtype=float)[publish] for name in result}
     fields['flags'] = flags[publish]
-    skipped = {
-        'no_deflection_yet': int(np.count_nonzero(has_joint & ~has_defl)),
-        'stale_deflection': int(np.count_nonzero(usable & defl_stale)),
-        'invalid_input': int(np.count_nonzero(usable & ~defl_stale & bad_input)),
-        'no_solution': int(np.count_nonzero(usable & ~defl_stale & ~bad_input & ~solved)),
-    }
-    if joint is not None:
-        skipped['joint_missing'] = int(np.count_nonzero(~has_joint))
     return {
         'stamps_ns': t_speed[publish],
         'header_stamps_ns': header_ns[publish],
         'fields': fields,
+        'input_stamps_ns': t_speed,
+        'levels': output_policy.levels(conditions),
+        'conditions': conditions,
         'skipped_stamps_ns': t_speed[~publish],
-        'skipped': skipped,
+        'skipped': _skipped_counts(conditions, joint is not None),
     }
+
+
+# The summary's reasons for inputs without output, each input counted once, the first reason
+# that applies in this order.
+_SKIPPED_REASONS = (
+    ('joint_missing', ('joint_missing',)),
+    ('no_deflection_yet', ('waiting',)),
+    ('stale_deflection', ('stale',)),
+    ('invalid_input', ('not_finite', 'negative_deflection', 'pressure_invalid')),
+    ('no_solution', ('no_solution',)),
+)
+
+
+def _skipped_counts(conditions, from_joint_states):
+    """Count inputs without output per reason of ``_SKIPPED_REASONS``."""
+    taken = np.zeros(len(next(iter(conditions.values()))), dtype=bool)
+    counts = {}
+    for reason, names in _SKIPPED_REASONS:
+        mask = np.zeros(taken.shape, dtype=bool)
+        for name in names:
+            mask |= conditions[name]
+        counts[reason] = int(np.count_nonzero(mask & ~taken))
+        taken |= mask
+    if not from_joint_states:
+        del counts['joint_missing']
+    return counts
 
 
 def state_rows(fields):
@@ -227,30 +244,39 @@ def wrench_values(fields):
     return force, torque
 
 
-def diagnostics_messages(ns, stamps_ns, flags, skipped_stamps_ns):
-    """One DiagnosticArray per second of input per wheel: level and message from the flags."""
-    if len(stamps_ns) == 0 and len(skipped_stamps_ns) == 0:
+def diagnostics_messages(ns, out, hardware_id):
+    """
+    One DiagnosticArray per second of input for one wheel (``output_policy``'s levels).
+
+    Each second's level is the worst status of its inputs, as the node's was at those inputs;
+    the message counts the inputs per condition. Stamped at the end of the second;
+    ``hardware_id`` is the tire's name, as the node gives it.
+    """
+    every = out['input_stamps_ns']
+    if len(every) == 0:
         return [], []
-    every = np.concatenate([stamps_ns, skipped_stamps_ns])
-    start, end = int(every.min()), int(every.max())
+    start = int(every.min())
+    bins = (every - start) // SECOND_NS
+    n_bins = int(bins.max()) + 1
+    conditions = {name: np.bincount(bins[mask], minlength=n_bins)
+                  for name, mask in out['conditions'].items()}
+    out_bins = (out['stamps_ns'] - start) // SECOND_NS
+    outputs = np.bincount(out_bins, minlength=n_bins)
+    dropped = np.bincount(bins[~output_policy.published_mask(out['conditions'])],
+                          minlength=n_bins)
+    flags = out['fields']['flags']
+    name = output_policy.status_name(output_policy.node_fqn(ns))
     times, datas = [], []
-    name = f'tire_shell_node: {ns.strip("/") or "tire"}'
-    for second in range(start, end + 1, SECOND_NS):
-        inside = (stamps_ns >= second) & (stamps_ns < second + SECOND_NS)
+    for index in np.flatnonzero(np.bincount(bins, minlength=n_bins)):
+        inside = out_bins == index
         seen = int(np.bitwise_or.reduce(flags[inside])) if np.any(inside) else 0
-        dropped = int(np.count_nonzero((skipped_stamps_ns >= second)
-                                       & (skipped_stamps_ns < second + SECOND_NS)))
-        if dropped or seen & int(ERROR_FLAGS):
-            level, message = 2, f'{dropped} input(s) gave no output (invalid or missing)'
-        elif seen & int(WARN_FLAGS):
-            level, message = 1, 'estimates flagged: ' + ', '.join(flag_names(seen))
-        else:
-            level, message = 0, 'ok'
-        values = [('outputs', str(int(np.count_nonzero(inside)))), ('dropped', str(dropped)),
+        level, message = output_policy.summary_text(
+            {key: int(counts[index]) for key, counts in conditions.items()}, seen)
+        values = [('outputs', str(int(outputs[index]))), ('dropped', str(int(dropped[index]))),
                   ('flags', ','.join(flag_names(seen)) or 'none')]
-        stamp = second + SECOND_NS - 1
+        stamp = start + (int(index) + 1) * SECOND_NS - 1
         times.append(stamp)
-        datas.append(encode_diagnostic_array(stamp, [(level, name, message, ns, values)]))
+        datas.append(encode_diagnostic_array(stamp, [(level, name, message, hardware_id, values)]))
     return times, datas
 
 
@@ -351,8 +377,7 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
                 summary['messages_out'] += len(datas)
             summary['skipped'][ns] = out['skipped']
             if options.diagnostics:
-                diagnostics.append(diagnostics_messages(ns, stamps, fields['flags'],
-                                                        out['skipped_stamps_ns']))
+                diagnostics.append(diagnostics_messages(ns, out, table.tire.name))
             say(f'{ns or "/"}: {len(stamps)} outputs, skipped {out["skipped"]}')
         for times, datas in diagnostics:
             writer.write_batch('/diagnostics', times, datas)

@@ -25,11 +25,13 @@ def add_arguments(parser):
                         help='joint whose velocity is the wheel speed in <ns>/joint_states; '
                              '{wheel} is the namespace (default %(default)s: fl_wheel_joint '
                              'in /fl, as config/params.yaml)')
-    parser.add_argument('--pressure', type=float, default=math.nan, metavar='PA',
-                        help='inflation pressure where the bag has no <ns>/inflation_pressure '
-                             "(default: the tire's)")
+    parser.add_argument('--pressure', type=float, default=0.0, metavar='PA',
+                        help='inflation pressure [Pa] while the bag has no fresh '
+                             "<ns>/inflation_pressure (default 0: the tire file's own)")
     parser.add_argument('--stale-timeout', type=float, default=0.5, metavar='S',
-                        help='flag inputs older than this [s] (default %(default)s)')
+                        help='inputs older than this [s] give no output (a stale pressure '
+                             'gives way to --pressure, flagged stale_input); default '
+                             '%(default)s')
     parser.add_argument('--frame-id', default='',
                         help='tire_wrench frame id (default <wheel>_wheel, e.g. fl_wheel)')
     parser.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd')
@@ -54,6 +56,8 @@ def run(args):
         raise CliError(f'{args.output} exists; pass --overwrite to replace it')
     if not args.stale_timeout > 0:
         raise CliError('--stale-timeout must be > 0')
+    if not (math.isfinite(args.pressure) and args.pressure >= 0):
+        raise CliError("--pressure must be a finite pressure >= 0 Pa (0: the tire file's)")
     try:
         if args.table:
             table = TireTable.load(args.table, loss_law=args.loss)

@@ -5,20 +5,18 @@ Each part of the node (an input, the table, the model flags, the recorder) sets 
 own condition. The status level is the worst condition's; the message lists the conditions at
 that level and above WARN, each saying what is wrong and how to fix it.
 
-Levels, as documented in the README: ERROR means outputs are stopped (an input is
-missing, stale or invalid, or the point has no finite solution); WARN means outputs continue
-but need care (clamped to the table, model flags, stale pressure, recording failed).
+Levels are ``output_policy``'s (the README's bad-input table): ERROR means outputs are
+stopped, WARN means outputs continue but need care.
 """
 
 import itertools
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-# Levels as ints (rclpy gives DiagnosticStatus.OK etc. as one-byte ``bytes``).
-OK = 0
-WARN = 1
-ERROR = 2
-LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+# Levels as ints (rclpy gives DiagnosticStatus.OK etc. as one-byte ``bytes``); which condition
+# has which level is output_policy's to say.
+from tire_shell_ros.output_policy import OK
+
 # Versions are unique across Health objects: a replaced Health never looks unchanged.
 _VERSIONS = itertools.count()
 

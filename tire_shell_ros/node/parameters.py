@@ -47,9 +47,6 @@ class Spec:
         return ParameterDescriptor(**kwargs)
 
 
-# Default inflation: the report's 24 psi.
-DEFAULT_PRESSURE_PA = 165474.0
-
 SPECS = (
     Spec('tire', 'bias_ply_7.50x14',
          'Tire: a shipped name (bias_ply_7.50x14, belted_7.50x14) or a tire YAML path.'),
@@ -58,9 +55,10 @@ SPECS = (
          "default table of `tire` and `loss_law`. A table file's own tire is used."),
     Spec('loss_law', 'viscous', 'Damping law of the shell model.',
          choices=('viscous', 'structural')),
-    Spec('inflation_pressure', DEFAULT_PRESSURE_PA,
-         'Inflation pressure p0 [Pa], used while no fresh inflation_pressure message is there.',
-         low=1.0, high=2.0e6),
+    Spec('inflation_pressure', 0.0,
+         'Inflation pressure p0 [Pa], used while no fresh inflation_pressure message is there; '
+         "0: the tire file's own (output_policy.fallback_pressure_Pa).",
+         low=0.0, high=2.0e6),
     Spec('frame_id', 'wheel',
          'frame_id of tire_wrench: the wheel frame at the axle (REP 103: x forward, z up).'),
     Spec('publish_mode', 'on_input',
@@ -160,8 +158,8 @@ def _check_value(name, value):
             return f'tire: {exc}'
     elif name == 'table_path' and value and not pathlib.Path(value).expanduser().is_file():
         return f'table_path: no table file at {value!r} (empty builds the default table)'
-    elif name == 'inflation_pressure' and not value > 0.0:
-        return f'inflation_pressure must be > 0 Pa; got {value!r}'
+    elif name == 'inflation_pressure' and not value >= 0.0:
+        return f"inflation_pressure must be >= 0 Pa (0: the tire file's own); got {value!r}"
     elif name == 'frame_id' and not value.strip():
         return 'frame_id must not be empty'
     return None

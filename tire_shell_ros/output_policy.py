@@ -1,0 +1,328 @@
+"""
+The output policy of ``tire_shell_node`` and ``tire-shell process``: one place decides it.
+
+Both the live node and offline processing ask this module, and nothing else decides:
+
+- what each condition of the README's bad-input table means: its level and whether the input
+  still gives an output (``CONDITIONS``);
+- which model flags of a published estimate make its status WARN (``WARN_FLAGS``);
+- the inflation pressure used while no pressure topic is fresh: the parameter or option if it
+  is set (> 0), else the tire file's own (``fallback_pressure_Pa``);
+- the name of a wheel's status in ``/diagnostics`` (``status_name``);
+- the texts a status carries.
+
+Rule: **ERROR means the outputs stopped; WARN means outputs continue but carry a flag** (or
+have not started: no message yet). A published estimate is therefore never ERROR, with one
+exception: a table that was asked for and cannot be loaded, while the previous one serves.
+
+The checks come twice, scalar for the node's per-message path and vectorized for ``process``'s
+one-pass bags; both read their levels from ``CONDITIONS`` and ``test/test_output_parity.py``
+feeds one input sequence through both and compares outputs, levels and status names.
+"""
+
+import dataclasses
+import functools
+import math
+
+import numpy as np
+
+from tire_shell_ros.model.flags import Flag, flag_names
+
+# Levels as ints, as in diagnostic_msgs/DiagnosticStatus.
+OK = 0
+WARN = 1
+ERROR = 2
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+
+NODE_NAME = 'tire_shell_node'
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One row of the README's bad-input table."""
+
+    name: str
+    level: int
+    published: bool   # whether the input still gives an output
+    row: str          # the condition as the README's table words it
+
+
+CONDITIONS = {c.name: c for c in (
+    Condition('waiting', WARN, False, 'no message yet on `wheel_speed` / `deflection`'),
+    Condition('not_finite', ERROR, False, 'NaN/Inf wheel speed, deflection or pressure'),
+    Condition('negative_deflection', ERROR, False,
+              'negative deflection (wheel off the ground or sign reversed)'),
+    Condition('stale', ERROR, False, '`wheel_speed`/`deflection` older than `stale_timeout`'),
+    Condition('joint_missing', ERROR, False, 'JointState without `wheel_joint`'),
+    Condition('pressure_invalid', ERROR, False, '`inflation_pressure` message <= 0 Pa'),
+    Condition('out_of_table', WARN, True,
+              'speed, deflection or pressure outside the table'),
+    Condition('pressure_stale', WARN, True, '`inflation_pressure` topic gone stale'),
+    Condition('model_flags', WARN, True,
+              'model flags (near/past critical speed, no contact, weak decay...)'),
+    Condition('no_solution', ERROR, False, 'point without a finite load/drag/moment/edge'),
+    Condition('recording_failed', WARN, True, 'recording failed (disk full, `BagError`)'),
+    Condition('table_loading', WARN, True,
+              'a new `tire`/`loss_law`/`table_path` is loading (the previous table serves)'),
+    # The one ERROR with outputs: they come from a table other than the one asked for.
+    Condition('table_reload_failed', ERROR, True,
+              'the table asked for cannot be loaded (the previous table serves)'),
+    Condition('internal', ERROR, False, 'an unexpected exception in any callback'),
+)}
+
+# Model flags that make a published estimate's status WARN. REVERSED_ROTATION (a wheel rolling
+# backwards, solved as |Ω| with mirrored signs) and OVERDAMPED_WAVE (Eq. 39 gives no
+# oscillation, b reported 0) describe the point; they do not ask for care.
+MODEL_WARN_FLAGS = (Flag.NO_CONTACT | Flag.PAST_CRITICAL_SPEED | Flag.NEAR_CRITICAL_SPEED
+                    | Flag.WEAK_WAVE_DECAY | Flag.SHELL_UNSTABLE | Flag.EDGE_NOT_FOUND)
+# Every flag of a published estimate that makes its status WARN (each with its condition).
+WARN_FLAGS = MODEL_WARN_FLAGS | Flag.OUT_OF_TABLE | Flag.STALE_INPUT
+
+
+def level_of(name):
+    """Return the level of condition ``name``."""
+    return CONDITIONS[name].level
+
+
+def node_fqn(namespace, node_name=NODE_NAME):
+    """Return the fully qualified name of a node in ``namespace`` (``/fl/tire_shell_node``)."""
+    namespace = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    return f'{namespace}/{node_name}'
+
+
+def status_name(fqn):
+    """Return the ``/diagnostics`` status name of the node ``fqn``, live and offline alike."""
+    return f'{NODE_NAME}: {fqn}'
+
+
+def fallback_pressure_Pa(setting_Pa, tire):
+    """
+    Return the inflation pressure used while no pressure message is fresh [Pa].
+
+    Parameters
+    ----------
+    setting_Pa : float
+        The node's ``inflation_pressure`` parameter or ``process --pressure``; 0 (or NaN) means
+        "not set".
+    tire : model.Tire
+        The table's tire: its own ``inflation_pressure_Pa`` is the default.
+
+    """
+    if math.isfinite(setting_Pa) and setting_Pa > 0.0:
+        return float(setting_Pa)
+    return float(tire.inflation_pressure_Pa)
+
+
+# ------------------------------------------------------------------------------ texts
+def waiting_text(topic, kind):
+    """Text of condition ``waiting``: no message on ``topic`` (of ROS type ``kind``) yet."""
+    return f'no message on {topic} yet: publish {kind} there (or remap the topic)'
+
+
+def not_finite_text(topic, value):
+    """Text of condition ``not_finite`` for ``topic``'s ``value``."""
+    return f'{topic} is {value}: no output until a finite value arrives; fix its publisher'
+
+
+def stale_text(topic, stale_timeout_s):
+    """Text of condition ``stale`` (no age in it: a changing text would re-publish)."""
+    return (f'{topic} is stale (older than stale_timeout {stale_timeout_s:g} s): no output '
+            'until it is fresh; check its publisher or raise stale_timeout')
+
+
+def negative_deflection_text(topic, value):
+    """Text of condition ``negative_deflection``."""
+    return (f'{topic} is {value:.6g} m < 0 (wheel off the ground or sign reversed): no '
+            'output; publish compression as H >= 0')
+
+
+def pressure_invalid_text(topic, value):
+    """Text of condition ``pressure_invalid`` (also a NaN/Inf pressure)."""
+    return (f'{topic} is {value!r} Pa: no output until a finite pressure > 0 arrives; fix its '
+            'publisher')
+
+
+def pressure_stale_text(topic, fallback_Pa):
+    """Text of condition ``pressure_stale``."""
+    return (f'{topic} is stale (older than stale_timeout): using inflation pressure '
+            f"{fallback_Pa:g} Pa (parameter, or the tire file's), outputs flagged stale_input")
+
+
+def joint_missing_text(joint, topic, names):
+    """Text of condition ``joint_missing``: ``names`` are the joints the message has."""
+    return (f'joint {joint!r} has no velocity in {topic} (joints: '
+            f'{", ".join(names[:8]) or "none"}): set wheel_joint to one of them')
+
+
+def no_solution_text(omega, deflection, pressure, missing, flags):
+    """Text of condition ``no_solution``: ``missing`` names the non-finite required fields."""
+    return (f'no finite solution at Ω {omega:g} rad/s, H {deflection:g} m, p0 {pressure:g} Pa '
+            f'({", ".join(missing)} undefined; flags: {", ".join(flag_names(flags)) or "none"})'
+            ': no output')
+
+
+def out_of_table_text(table):
+    """Text of condition ``out_of_table``: the table's ranges."""
+    low_o, high_o = table.omega_range
+    low_h, high_h = table.deflection_range
+    low_p, high_p = table.pressure_range
+    return ('input outside the table, clamped (flag out_of_table): table '
+            f'covers Ω {low_o:g}..{high_o:g} rad/s, H {low_h:g}..{high_h:g} m, '
+            f'p0 {low_p:g}..{high_p:g} Pa; build a wider table '
+            '(tire-shell build-table) if this is normal operation')
+
+
+@functools.lru_cache(maxsize=64)
+def model_flags_text(flags):
+    """Text of condition ``model_flags`` for the WARN flags ``flags`` (built once each)."""
+    return ('model flags: ' + ', '.join(flag_names(flags))
+            + ' (estimate published; see the flags field of tire_state)')
+
+
+# ------------------------------------------------------------------- scalar checks (node)
+def check_input(name, value, age_s, stale_timeout_s, topic, kind='std_msgs/Float64'):
+    """
+    Return ``(condition, text)`` for a wheel speed or deflection that gives no output, or None.
+
+    Parameters
+    ----------
+    name : str
+        ``wheel_speed`` [rad/s] or ``deflection`` [m] (only a deflection must be >= 0).
+    value : float or None
+        The latest message's value; None before the first one.
+    age_s, stale_timeout_s : float
+        Its age on the node clock and the ``stale_timeout`` parameter [s].
+    topic, kind : str
+        The resolved topic and its ROS type, for the texts.
+
+    """
+    if value is None:
+        return 'waiting', waiting_text(topic, kind)
+    if not math.isfinite(value):
+        return 'not_finite', not_finite_text(topic, value)
+    if age_s > stale_timeout_s:
+        return 'stale', stale_text(topic, stale_timeout_s)
+    if name == 'deflection' and value < 0.0:
+        return 'negative_deflection', negative_deflection_text(topic, value)
+    return None
+
+
+def check_pressure(value, age_s, stale_timeout_s, topic, fallback_Pa):
+    """
+    Return ``(pressure [Pa] or None, condition or None, text, extra flags)``.
+
+    No message yet: the fallback, no condition. A stale message: the fallback, flagged
+    STALE_INPUT (WARN). A fresh message that is not finite and > 0: no output (ERROR).
+    """
+    if value is None:
+        return fallback_Pa, None, '', 0
+    if age_s > stale_timeout_s:
+        return (fallback_Pa, 'pressure_stale', pressure_stale_text(topic, fallback_Pa),
+                int(Flag.STALE_INPUT))
+    if not (math.isfinite(value) and value > 0.0):
+        return None, 'pressure_invalid', pressure_invalid_text(topic, value), 0
+    return value, None, '', 0
+
+
+# -------------------------------------------------------------- vectorized checks (process)
+def series_conditions(omega, deflection, has_deflection, deflection_stale, pressure_fresh,
+                      pressure_stale, pressure_topic_Pa, solved, flags, has_joint=None):
+    """
+    Check every wheel-speed message of a recorded wheel at once, as the node checks one.
+
+    Parameters
+    ----------
+    omega, deflection : float arrays
+        Wheel speed [rad/s] and the deflection in effect [m] (any value where there is none).
+    has_deflection, deflection_stale : bool arrays
+        A deflection message exists before the input; it is older than ``stale_timeout``.
+    pressure_fresh, pressure_stale : bool arrays
+        A pressure message is in effect and fresh / in effect and stale.
+    pressure_topic_Pa : float array
+        The pressure message in effect [Pa] (any value where there is none).
+    solved : bool array
+        Every ``outputs.REQUIRED_FINITE`` field of the lookup is finite.
+    flags : int64 array
+        The lookup's flags, STALE_INPUT already added where the pressure is stale.
+    has_joint : bool array, optional
+        The JointState had a velocity for the wheel joint (all True for Float64 speeds).
+
+    Returns
+    -------
+    dict
+        ``{condition name: bool array}`` for each condition of ``CONDITIONS`` that applies
+        offline (as the node checks them: a waiting, stale or invalid deflection is one
+        condition, the first of those, and the estimate's conditions only where all inputs
+        pass).
+
+    """
+    has_joint = np.ones(omega.shape, dtype=bool) if has_joint is None else has_joint
+    finite_h = np.isfinite(deflection)
+    waiting = ~has_deflection
+    h_not_finite = has_deflection & ~finite_h
+    stale = has_deflection & finite_h & deflection_stale
+    negative = has_deflection & finite_h & ~deflection_stale & (deflection < 0.0)
+    speed_not_finite = has_joint & ~np.isfinite(omega)
+    p_not_valid = pressure_fresh & ~(np.isfinite(pressure_topic_Pa) & (pressure_topic_Pa > 0.0))
+    inputs_ok = has_joint & ~speed_not_finite & ~waiting & ~h_not_finite & ~stale & ~negative \
+        & ~p_not_valid
+    estimate = inputs_ok & solved
+    return {
+        'joint_missing': ~has_joint,
+        'waiting': waiting,
+        'not_finite': speed_not_finite | h_not_finite,
+        'stale': stale,
+        'negative_deflection': negative,
+        'pressure_invalid': p_not_valid,
+        'pressure_stale': pressure_stale,
+        'no_solution': inputs_ok & ~solved,
+        'out_of_table': estimate & ((flags & int(Flag.OUT_OF_TABLE)) != 0),
+        'model_flags': estimate & ((flags & int(MODEL_WARN_FLAGS)) != 0),
+    }
+
+
+def published_mask(conditions):
+    """Return where an input gives an output: no condition that stops outputs."""
+    masks = list(conditions.values())
+    stopped = np.zeros(masks[0].shape, dtype=bool)
+    for name, mask in conditions.items():
+        if not CONDITIONS[name].published:
+            stopped |= mask
+    return ~stopped
+
+
+def levels(conditions):
+    """Return each input's status level: the worst of its conditions (OK where none)."""
+    masks = list(conditions.values())
+    level = np.zeros(masks[0].shape, dtype=np.int64)
+    for name, mask in conditions.items():
+        level = np.where(mask, np.maximum(level, CONDITIONS[name].level), level)
+    return level
+
+
+def summary_text(counts, flags_seen):
+    """
+    Return ``(level, message)`` for a stretch of inputs (``process``'s status per second).
+
+    Parameters
+    ----------
+    counts : dict
+        ``{condition name: number of inputs}`` (zero counts are ignored).
+    flags_seen : int
+        OR of the flags of the estimates published in the stretch.
+
+    """
+    seen = {name: n for name, n in counts.items() if n}
+    if not seen:
+        return OK, 'publishing'
+    level = max(CONDITIONS[name].level for name in seen)
+    order = sorted(seen, key=lambda name: (-CONDITIONS[name].level, name))
+    parts = []
+    for name in order:
+        outcome = 'published, flagged' if CONDITIONS[name].published else 'no output'
+        parts.append(f'{name}: {seen[name]} input(s), {outcome}')
+    text = '; '.join(parts)
+    flagged = int(flags_seen) & int(WARN_FLAGS)
+    if flagged:
+        text += ' (flags: ' + ', '.join(flag_names(flagged)) + ')'
+    return level, text
