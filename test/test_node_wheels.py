@@ -145,18 +145,18 @@ def _run(node, sequence, serialized):
     for kind, value in sequence:
         clock_ns[0] += int(value * 1e9) if kind == 'advance_s' else 1_000_000
         if kind == 'deflection' or kind == 'inflation_pressure':
-            msg = Float64(data=value)
-            callback = getattr(node, f'on_{kind}' + ('_cdr' if serialized else ''))
-            callback(serialize_message(msg) if serialized else msg)
+            getattr(node, f'on_{kind}_cdr')(serialize_message(Float64(data=value)))
         elif kind == 'joint_state':
             joint_names, velocity, (sec, nanosec) = value
             if serialized:
                 node.on_joint_state_cdr(_rosbags_joint_state(sec, nanosec, '', joint_names, [],
                                                              velocity, []))
             else:
+                # The validating path: the message object the node builds when its CDR reader
+                # declines (big endian, no velocity for the joint).
                 msg = JointState(name=joint_names, velocity=velocity)
                 msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-                node.on_joint_state(msg)
+                node._take_joint_state(msg, node._now_ns())
     return ([c.messages for c in collectors], node.published, node.rejected,
             node.health.summary())
 
