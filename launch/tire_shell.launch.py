@@ -104,11 +104,10 @@ def _nodes(context, params_file, mode):
 
 def generate_launch_description():
     """Declare ``params_file`` (default: the installed config/params.yaml) and ``mode``."""
+    from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
     from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
     from launch_ros.substitutions import FindPackageShare
-
-    from launch import LaunchDescription
 
     params_file = LaunchConfiguration('params_file')
     mode = LaunchConfiguration('mode')

@@ -17,6 +17,15 @@ export TIRE_SHELL_INSTALLED_TEST=1
 
 bash "${repo_root}/scripts/setup_venv.sh"
 
+# Lint first: a style error fails the run in seconds, before minutes of suite (test_lint.py
+# runs the same check again inside the suite, for colcon test and direct pytest runs).
+printf 'test: ruff check (ament rules, ruff.toml)\n'
+if ! (cd "${repo_root}" && "${venv}/bin/ruff" check --config ruff.toml --no-cache --quiet \
+      setup.py tire_shell_ros test bench launch scripts); then
+  printf 'test: FAILED: ruff found style problems (above); `ruff check --fix` helps\n' >&2
+  exit 1
+fi
+
 printf 'test: pytest on %s/test (ROS_DOMAIN_ID=%s, venv %s)\n' \
   "${repo_root}" "${ROS_DOMAIN_ID}" "${venv}"
 cd "${repo_root}"

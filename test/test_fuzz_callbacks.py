@@ -250,7 +250,7 @@ def _check_outputs(rig, start):
 
 
 def _culprits(rig, kind):
-    """What a rejection after a ``kind`` message may name: an input's topic, or the model."""
+    """Return what a rejection after a ``kind`` message may name: an input's topic, the model."""
     topics = rig.node.topics
     others = (topics['deflection'], topics['inflation_pressure'], 'no finite solution')
     if kind == 'joint_state':

@@ -66,3 +66,14 @@ def test_ruff_is_clean(source_root):
     assert result.returncode == 0, (
         f'ruff found style problems (fix them, `ruff check --fix` helps):\n'
         f'{result.stdout}{result.stderr}')
+
+
+@pytest.mark.linter
+def test_pre_commit_runs_the_same_ruff_check(source_root):
+    import yaml
+    config = yaml.safe_load((source_root / '.pre-commit-config.yaml').read_text())
+    hooks = [hook for repo in config['repos'] for hook in repo['hooks']]
+    ruff = [hook for hook in hooks if hook['id'] == 'ruff']
+    assert ruff and ruff[0]['entry'].split() == ['ruff', 'check', '--config', 'ruff.toml']
+    # A local hook: pre-commit downloads nothing to run it.
+    assert all(repo['repo'] == 'local' for repo in config['repos'])
