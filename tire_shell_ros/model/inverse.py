@@ -9,16 +9,20 @@ Illinois (modified regula falsi) iteration converges in a few solves, vectorized
 """
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from tire_shell_ros.model.groups import deflection_from_theta0
 from tire_shell_ros.model.solve import contact_onset_deflection, solve
+from tire_shell_ros.model.tire import Tire
 
 # Largest θ0 the inverse searches: far past any tire deflection, well inside MAX_THETA0.
 INVERSE_MAX_THETA0 = 0.9
 
 
-def deflection_for_load(tire, load_N, omega_rad_s, pressure_Pa=None, *, loss='viscous',
-                        include_shear=False, tol_N=1e-7, max_iter=60):
+def deflection_for_load(tire: Tire, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                        pressure_Pa: ArrayLike | None = None, *, loss: str = 'viscous',
+                        include_shear: bool = False, tol_N: float = 1e-7,
+                        max_iter: int = 60) -> NDArray[np.float64]:
     """
     Return the deflection H [m] that carries ``load_N`` at (Ω, p0); NaN where none does.
 

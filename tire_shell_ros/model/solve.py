@@ -8,10 +8,12 @@ inputs give NaN outputs and ``Flag.INPUT_INVALID``; nothing raises in the middle
 import dataclasses
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tire_shell_ros.model import contact_patch, free_wave
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.model.groups import dimensionless_groups, omega_from_WA
+from tire_shell_ros.model.tire import Tire
 
 # Above this θ0 the flattened arc is no tire deflection any more (and sec θ grows fast).
 MAX_THETA0 = 1.2
@@ -153,8 +155,9 @@ def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
     return tire.outer_radius_m * (1.0 - np.minimum(c_on, 1.0))
 
 
-def solve(tire, omega_rad_s, deflection_m, pressure_Pa=None, *, loss='viscous',
-          include_shear=False, below_flat=False):
+def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
+          pressure_Pa: ArrayLike | None = None, *, loss: str = 'viscous',
+          include_shear: bool = False, below_flat: bool = False) -> Solution:
     """
     Solve the report's model at operating points.
 

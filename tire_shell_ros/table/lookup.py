@@ -110,8 +110,10 @@ class TireTable:
             pressure_Pa = self.tire.inflation_pressure_Pa
         if (type(omega_rad_s) in _SCALARS and type(deflection_m) in _SCALARS
                 and type(pressure_Pa) in _SCALARS):
-            return self._lookup_scalar(float(omega_rad_s), float(deflection_m),
-                                       float(pressure_Pa))
+            # The type() test makes all three plain numbers; mypy does not follow it.
+            return self._lookup_scalar(float(omega_rad_s),  # type: ignore[arg-type]
+                                       float(deflection_m),  # type: ignore[arg-type]
+                                       float(pressure_Pa))  # type: ignore[arg-type]
         return self._lookup_array(omega_rad_s, deflection_m, pressure_Pa)
 
     def _clamp_scalar(self, omega, deflection, pressure):
