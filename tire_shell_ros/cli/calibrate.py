@@ -1,5 +1,7 @@
 """``tire-shell calibrate``: a tire YAML fitted to a user's measurements (section IV)."""
 
+import pathlib
+
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model import LOSS_LAWS
 from tire_shell_ros.model.calibrate import CalibrationError, KA_from_patch_length, loss_from_drag
@@ -51,8 +53,7 @@ def run(args):
             tire = tire.replace(**{attr: coefficient})
             notes.append(f'{attr} = {coefficient:.6g} from {args.drag} N drag at '
                          f'{args.drag_omega} rad/s')
-        from pathlib import Path
-        tire = tire.replace(name=args.name or Path(args.out).stem)
+        tire = tire.replace(name=args.name or pathlib.Path(args.out).stem)
         save_tire(tire, args.out, description=f'calibrated from {base.name}',
                   provenance='; '.join(notes), overwrite=args.force)
     except (CalibrationError, TireFileError) as exc:

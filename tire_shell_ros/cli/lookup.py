@@ -1,11 +1,13 @@
 """``tire-shell lookup``: evaluate a lookup table (a file, or the tire's cached default)."""
 
+import sys
 import warnings
 
 from tire_shell_ros.cli import operating_points as op
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model import LOSS_LAWS
 from tire_shell_ros.table import default_table, TableError, TireTable
+from tire_shell_ros.tire_file import load_tire, TireFileError
 
 EXTRA_KEYS = ('omega_rad_s', 'speed_mps', 'deflection_m', 'pressure_Pa', 'shear_fwd_N',
               'shear_aft_N', 'decay_d_aft', 'alpha2', 'c_bar')
@@ -36,7 +38,6 @@ def run(args):
         if args.table:
             tire = None
             if _explicit('bias_ply_7.50x14', args.tire):
-                from tire_shell_ros.tire_file import load_tire, TireFileError
                 try:
                     tire = load_tire(args.tire)
                 except TireFileError as exc:
@@ -48,7 +49,7 @@ def run(args):
                 table = default_table(args.tire, args.loss or 'viscous')
             for warning in caught:
                 print(f'tire-shell lookup: warning: {warning.message}', flush=True,
-                      file=__import__('sys').stderr)
+                      file=sys.stderr)
     except TableError as exc:
         raise CliError(str(exc))
     omega, deflection, pressure, vector = op.operating_points(args, table.tire)
