@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'test'))
 
-from scalar_reference import load_and_drag  # noqa: E402
-from tire_shell_ros.model import solve  # noqa: E402
-from tire_shell_ros.tire_file import load_tire  # noqa: E402
+from scalar_reference import load_and_drag
+from tire_shell_ros.model import solve
+from tire_shell_ros.tire_file import load_tire
 
 
 def random_points(tire, n, seed=1):

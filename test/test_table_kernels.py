@@ -89,7 +89,7 @@ def test_two_threads_looking_up_large_batches_at_once(table):
         try:
             for _ in range(5):
                 results.append(table.lookup(om, H, p)['load_N'])
-        except Exception as exc:  # noqa: BLE001 - reported by the assertion below
+        except Exception as exc:  # any failure is reported by the assertion below
             errors.append(exc)
 
     threads = [threading.Thread(target=work) for _ in range(3)]

@@ -18,7 +18,7 @@ def share_dir():
     try:
         from ament_index_python.packages import get_package_share_directory
         return pathlib.Path(get_package_share_directory(PACKAGE))
-    except Exception:  # noqa: BLE001 - ament index absent or package not registered
+    except Exception:  # the ament index is absent or the package not registered in it
         pass
     candidate = pathlib.Path(sys.prefix) / 'share' / PACKAGE
     if (candidate / 'config').is_dir():
