@@ -9,9 +9,13 @@ chunks whose time ranges overlap). :meth:`BagReader.read_topic` is the batch pat
 """
 
 import collections
+from collections.abc import Iterable, Iterator
 import heapq
+import os
 import pathlib
 import re
+from types import TracebackType
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -19,9 +23,18 @@ from tire_shell_ros.bag import metadata as md
 from tire_shell_ros.bag.errors import BagError, BagFormatError
 from tire_shell_ros.bag.mcap_format import FileScan
 
-BagMessage = collections.namedtuple(
-    'BagMessage', ['topic', 'msg_type', 'data', 'log_time_ns', 'publish_time_ns'])
-BagMessage.__doc__ = """One message: topic, ``pkg/msg/Type``, raw CDR bytes, times [ns]."""
+# Topics to read: one name, several, or None for all.
+Topics = str | Iterable[str] | None
+
+
+class BagMessage(NamedTuple):
+    """One message: topic, ``pkg/msg/Type``, raw CDR bytes, times [ns]."""
+
+    topic: str
+    msg_type: str
+    data: bytes
+    log_time_ns: int
+    publish_time_ns: int
 
 
 class TopicInfo:
@@ -31,17 +44,18 @@ class TopicInfo:
                  'offered_qos_profiles', 'type_description_hash', 'schema_text',
                  'schema_encoding')
 
-    def __init__(self, name, msg_type, serialization_format, schema_encoding, schema_text):
+    def __init__(self, name: str, msg_type: str, serialization_format: str,
+                 schema_encoding: str, schema_text: str) -> None:
         self.name = name
         self.msg_type = msg_type
         self.message_count = 0
         self.serialization_format = serialization_format
-        self.offered_qos_profiles = []
+        self.offered_qos_profiles: list[dict[str, Any]] = []
         self.type_description_hash = ''
         self.schema_text = schema_text
         self.schema_encoding = schema_encoding
 
-    def complete_from(self, topic_metadata):
+    def complete_from(self, topic_metadata: dict[str, Any]) -> None:
         """Fill type, QoS and type hash the channel left empty from ``metadata.yaml``'s entry."""
         if not self.offered_qos_profiles:
             self.offered_qos_profiles = md.parse_qos_profiles(
@@ -51,22 +65,22 @@ class TopicInfo:
         if not self.msg_type:
             self.msg_type = topic_metadata.get('type', '')
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, Any]:
         """Plain dict (JSON friendly)."""
         return {k: getattr(self, k) for k in self.__slots__}
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         """Short form for debugging."""
         return f'TopicInfo({self.name!r}, {self.msg_type!r}, count={self.message_count})'
 
 
-def mcap_files(folder):
+def mcap_files(folder: str | os.PathLike[str]) -> list[pathlib.Path]:
     """Return the ``*.mcap`` files of a folder in natural order (``bag_2`` before ``bag_10``)."""
     return sorted(pathlib.Path(folder).glob('*.mcap'), key=lambda path: [
         int(t) if t.isdigit() else t for t in re.split(r'(\d+)', path.name)])
 
 
-def channel_topics(scan):
+def channel_topics(scan: FileScan) -> dict[int, TopicInfo]:
     """
     Return a :class:`TopicInfo` per channel id of one file (no message count yet).
 
@@ -82,7 +96,8 @@ def channel_topics(scan):
     return topics
 
 
-def resolve_bag_files(path):
+def resolve_bag_files(
+        path: str | os.PathLike[str]) -> tuple[list[pathlib.Path], dict[str, Any] | None]:
     """
     Return (files, metadata.yaml mapping or None) for a bag folder or a ``.mcap`` file.
 
@@ -143,10 +158,10 @@ class BagReader:
 
     """
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = pathlib.Path(path)
         files, self.metadata = resolve_bag_files(self.path)
-        self._scans = []
+        self._scans: list[FileScan] = []
         try:
             for i, file_path in enumerate(files):
                 self._scans.append(FileScan(file_path, i))
@@ -172,9 +187,9 @@ class BagReader:
                     return data
         return None
 
-    def _build_topics(self):
-        self.topics = {}
-        self._channel_topic = {}  # (file index, channel id) -> topic
+    def _build_topics(self) -> None:
+        self.topics: dict[str, TopicInfo] = {}
+        self._channel_topic: dict[tuple[int, int], str] = {}  # (file index, channel id) -> topic
         meta_topics = {}
         for item in (self.metadata or {}).get('topics_with_message_count') or []:
             tm = item.get('topic_metadata') or {}
@@ -211,47 +226,47 @@ class BagReader:
                         starts.append(source.start_ns)
                         ends.append(source.end_ns)
             for channel_id, n in counts.items():
-                topic = self._channel_topic.get((scan.index, channel_id))
-                if topic is not None:
-                    self.topics[topic].message_count += int(n)
+                counted = self._channel_topic.get((scan.index, channel_id))
+                if counted is not None:
+                    self.topics[counted].message_count += int(n)
         self.start_time_ns = int(min(starts)) if starts else 0
         self.end_time_ns = int(max(ends)) if ends else 0
 
     # -- summary --------------------------------------------------------------------------------
 
     @property
-    def message_count(self):
+    def message_count(self) -> int:
         """Messages in the bag."""
         return sum(t.message_count for t in self.topics.values())
 
     @property
-    def duration_ns(self):
+    def duration_ns(self) -> int:
         """Last minus first log time [ns]."""
         return self.end_time_ns - self.start_time_ns
 
     @property
-    def size_bytes(self):
+    def size_bytes(self) -> int:
         """Total size of the bag's ``.mcap`` files [bytes]."""
         return sum(s.size for s in self._scans)
 
     @property
-    def compression(self):
+    def compression(self) -> list[str]:
         """Chunk compressions used ('none' for uncompressed chunks)."""
         found = {s.compression or 'none' for scan in self._scans for s in scan.sources
                  if s.plain is None}
         return sorted(found)
 
     @property
-    def profile(self):
+    def profile(self) -> str:
         """MCAP profile of the first file (``ros2`` for rosbag2)."""
         return self._scans[0].profile if self._scans else ''
 
     @property
-    def library(self):
+    def library(self) -> str:
         """Writer library string of the first file."""
         return self._scans[0].library if self._scans else ''
 
-    def problems(self):
+    def problems(self) -> dict[pathlib.Path, str]:
         """Per unfinished file, what is wrong with it."""
         return {s.path: s.problem for s in self._scans if not s.finished}
 
@@ -285,7 +300,8 @@ class BagReader:
         sources.sort(key=lambda s: (s.start_ns, s.order))
         return sources
 
-    def messages(self, topics=None, start_time_ns=None, end_time_ns=None):
+    def messages(self, topics: Topics = None, start_time_ns: int | None = None,
+                 end_time_ns: int | None = None) -> Iterator[BagMessage]:
         """
         Yield :class:`BagMessage` in log-time order (ties: file order).
 
@@ -331,7 +347,7 @@ class BagReader:
                     continue
                 yield BagMessage(topic, msg_type, data, log_time, pub_time)
 
-    def read_topics(self, topics=None):
+    def read_topics(self, topics: Topics = None) -> dict[str, tuple[np.ndarray, list[bytes]]]:
         """
         Batch read: topic -> (log_times_ns int64 array, list of bytes), each in time order.
 
@@ -341,8 +357,8 @@ class BagReader:
         per_file = self._wanted(topics)
         names = set(self.topics) if topics is None else (
             {topics} if isinstance(topics, str) else set(topics))
-        times = {t: [] for t in names if t in self.topics}
-        datas = {t: [] for t in names if t in self.topics}
+        times: dict[str, list[np.ndarray]] = {t: [] for t in names if t in self.topics}
+        datas: dict[str, list[bytes]] = {t: [] for t in names if t in self.topics}
         for source in self._sources(per_file):
             got = source.file.extract(source, per_file[source.file.index])
             if got is None:
@@ -370,22 +386,23 @@ class BagReader:
             out[topic] = (t, d)
         return out
 
-    def read_topic(self, topic):
+    def read_topic(self, topic: str) -> tuple[np.ndarray, list[bytes]]:
         """Batch read of one topic: (log_times_ns int64 array, list of bytes)."""
         if topic not in self.topics:
             known = ', '.join(sorted(self.topics))
             raise BagError(f'{self.path}: no topic {topic} (has: {known})')
         return self.read_topics([topic])[topic]
 
-    def close(self):
+    def close(self) -> None:
         """Release the files."""
         for scan in getattr(self, '_scans', []):
             scan.close()
 
-    def __enter__(self):
+    def __enter__(self) -> 'BagReader':
         """Return the reader."""
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         """Close the reader."""
         self.close()

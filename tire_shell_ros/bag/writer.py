@@ -16,13 +16,18 @@ complete records that :class:`~tire_shell_ros.bag.reader.BagReader` reads and
 """
 
 from array import array
+from collections.abc import Sequence
+import io
 import os
 import pathlib
 import threading
 import time
+from types import TracebackType
+from typing import Any, NoReturn
 import zlib
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tire_shell_ros.bag import mcap_format as fmt, metadata as md
 from tire_shell_ros.bag.errors import BagError, BagExistsError, BagWriteError
@@ -100,10 +105,12 @@ class BagWriter:
 
     """
 
-    def __init__(self, bag_dir, *, compression='zstd', chunk_size=DEFAULT_CHUNK_SIZE,
-                 max_chunk_duration_ns=DEFAULT_MAX_CHUNK_DURATION_NS, max_bagfile_size=0,
-                 max_bagfile_duration_ns=0, overwrite=False, compression_level=None,
-                 custom_data=None, fsync=False):
+    def __init__(self, bag_dir: str | os.PathLike[str], *, compression: str = 'zstd',
+                 chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 max_chunk_duration_ns: int = DEFAULT_MAX_CHUNK_DURATION_NS,
+                 max_bagfile_size: int = 0, max_bagfile_duration_ns: int = 0,
+                 overwrite: bool = False, compression_level: int | None = None,
+                 custom_data: dict[str, str] | None = None, fsync: bool = False) -> None:
         self.path = pathlib.Path(bag_dir)
         self.compression, self._compress = fmt.compressor(compression, compression_level)
         self.chunk_size = int(chunk_size)
@@ -113,12 +120,13 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self.fsync = bool(fsync)
         self._lock = threading.RLock()
-        self._channels = {}  # topic -> _Channel
-        self._schemas = {}  # type -> (schema id, text bytes)
-        self._files = []  # finished and current: dicts path/start_ns/end_ns/message_count
-        self._fd = None
+        self._channels: dict[str, _Channel] = {}
+        self._schemas: dict[str, tuple[int, bytes]] = {}  # type -> (schema id, text)
+        # Finished and current files: dicts path/start_ns/end_ns/message_count.
+        self._files: list[dict[str, Any]] = []
+        self._fd: io.FileIO | None = None
         self._finished = False
-        self._error = None
+        self._error: str | None = None
         self._prepare_folder(overwrite)
         self._open_file()
 
@@ -140,7 +148,7 @@ class BagWriter:
             raise BagWriteError(f'{self.path}: cannot create bag folder: {exc.strerror}') from None
 
     @property
-    def file_path(self):
+    def file_path(self) -> pathlib.Path:
         """Path of the ``.mcap`` file being written."""
         return self.path / self._files[-1]['path']
 
@@ -198,8 +206,9 @@ class BagWriter:
 
     # -- topics ---------------------------------------------------------------------------------
 
-    def add_topic(self, topic, msg_type, *, qos=None, schema_text=None,
-                  serialization_format='cdr'):
+    def add_topic(self, topic: str, msg_type: str, *,
+                  qos: list[dict[str, Any]] | dict[str, Any] | None = None,
+                  schema_text: str | None = None, serialization_format: str = 'cdr') -> int:
         """
         Register a topic (once; a second call with the same type is a no-op).
 
@@ -259,13 +268,14 @@ class BagWriter:
         self._emit(out + channel_record)
 
     @property
-    def topics(self):
+    def topics(self) -> dict[str, str]:
         """Registered topics: name -> type."""
         return {t: c.msg_type for t, c in self._channels.items()}
 
     # -- messages -------------------------------------------------------------------------------
 
-    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+    def write(self, topic: str, data: bytes | bytearray | memoryview, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
         """
         Append one serialized (CDR) message.
 
@@ -311,7 +321,7 @@ class BagWriter:
             if len(chunk) >= self.chunk_size or self._chunk_due(time.monotonic()):
                 self._close_chunk()
 
-    def _refuse(self, topic):
+    def _refuse(self, topic: str) -> NoReturn:
         """Raise why a write cannot be taken: unknown topic, failed or finished writer."""
         if self._error is not None:
             raise BagWriteError(self._error)
@@ -326,7 +336,9 @@ class BagWriter:
         return (self._chunk_end_ns - self._chunk_start_ns >= limit
                 or (now - self._chunk_opened_wall) * 1e9 >= limit)
 
-    def write_batch(self, topic, log_times_ns, datas, publish_times_ns=None):
+    def write_batch(self, topic: str, log_times_ns: ArrayLike,
+                    datas: Sequence[bytes] | np.ndarray,
+                    publish_times_ns: ArrayLike | None = None) -> None:
         """
         Append many messages of one topic, vectorized (for offline processing).
 
@@ -421,13 +433,13 @@ class BagWriter:
         self._chunk_end_ns = max(self._chunk_end_ns, hi)
         self._chunk_count_msgs += len(datas)
 
-    def flush_if_due(self):
+    def flush_if_due(self) -> None:
         """Close the open chunk if it has been open ``max_chunk_duration_ns`` (call on a timer)."""
         with self._lock:
             if self._error is None and self._fd is not None and self._chunk_due(time.monotonic()):
                 self._close_chunk()
 
-    def flush(self):
+    def flush(self) -> None:
         """Close the open chunk now, so everything written so far is on disk."""
         with self._lock:
             if self._error is None and self._fd is not None and self._chunk_count_msgs:
@@ -535,7 +547,7 @@ class BagWriter:
         except OSError as exc:
             self._fail(f'close failed ({exc.strerror or exc})')
 
-    def _fail(self, reason):
+    def _fail(self, reason: str) -> NoReturn:
         """Stop the writer for good: every later write raises this error."""
         self._error = (f'{self.file_path}: {reason}; the file is readable up to the last '
                        f'complete chunk; finish it with `tire-shell bag repair {self.path}`')
@@ -587,24 +599,25 @@ class BagWriter:
     close = finish
 
     @property
-    def error(self):
+    def error(self) -> str | None:
         """The write error that stopped this writer, or None."""
         return self._error
 
     @property
-    def message_count(self):
+    def message_count(self) -> int:
         """Messages written so far (including the open chunk)."""
         return sum(c.count for c in self._channels.values()) + self._chunk_count_msgs
 
-    def counts(self):
+    def counts(self) -> dict[str, int]:
         """Messages on disk per topic (the open chunk not included)."""
         return {t: c.count for t, c in self._channels.items()}
 
-    def __enter__(self):
+    def __enter__(self) -> 'BagWriter':
         """Return the writer; :meth:`finish` runs on exit."""
         return self
 
-    def __exit__(self, exc_type, exc, tb):
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         """Finish the bag, even when the block raised."""
         try:
             self.finish()
@@ -612,7 +625,7 @@ class BagWriter:
             if exc_type is None:
                 raise
 
-    def __del__(self):
+    def __del__(self) -> None:
         """Close the file descriptor of a writer that was never finished."""
         fd = getattr(self, '_fd', None)
         if fd is not None:
