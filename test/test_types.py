@@ -19,6 +19,12 @@ TYPED = {
     'tire_shell_ros/model/solve.py': ('solve',),
     'tire_shell_ros/model/inverse.py': ('deflection_for_load',),
     'tire_shell_ros/table/lookup.py': ('TireTable', 'SidedTable', 'make_table', 'load_table'),
+    'tire_shell_ros/output_policy.py': ('fallback_pressure_Pa', 'status_name', 'check_input',
+                                        'check_pressure', 'series_conditions', 'levels',
+                                        'published_mask', 'summary_text'),
+    'tire_shell_ros/node/parameters.py': ('Spec', 'Config', 'declare', 'validate'),
+    'tire_shell_ros/bag/writer.py': ('BagWriter',),
+    'tire_shell_ros/bag/reader.py': ('BagReader',),
 }
 
 

@@ -23,10 +23,12 @@ feeds one input sequence through both and compares outputs, levels and status na
 import dataclasses
 import functools
 import math
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
 from tire_shell_ros.model.flags import Flag, flag_names
+from tire_shell_ros.model.tire import Tire
 
 # Levels as ints, as in diagnostic_msgs/DiagnosticStatus.
 OK = 0
@@ -79,23 +81,23 @@ MODEL_WARN_FLAGS = (Flag.NO_CONTACT | Flag.PAST_CRITICAL_SPEED | Flag.NEAR_CRITI
 WARN_FLAGS = MODEL_WARN_FLAGS | Flag.OUT_OF_TABLE | Flag.STALE_INPUT
 
 
-def level_of(name):
+def level_of(name: str) -> int:
     """Return the level of condition ``name``."""
     return CONDITIONS[name].level
 
 
-def node_fqn(namespace, node_name=NODE_NAME):
+def node_fqn(namespace: str, node_name: str = NODE_NAME) -> str:
     """Return the fully qualified name of a node in ``namespace`` (``/fl/tire_shell_node``)."""
     namespace = '/' + namespace.strip('/') if namespace.strip('/') else ''
     return f'{namespace}/{node_name}'
 
 
-def status_name(fqn):
+def status_name(fqn: str) -> str:
     """Return the ``/diagnostics`` status name of the node ``fqn``, live and offline alike."""
     return f'{NODE_NAME}: {fqn}'
 
 
-def fallback_pressure_Pa(setting_Pa, tire):
+def fallback_pressure_Pa(setting_Pa: float, tire: Tire) -> float:
     """
     Return the inflation pressure used while no pressure message is fresh [Pa].
 
@@ -114,54 +116,55 @@ def fallback_pressure_Pa(setting_Pa, tire):
 
 
 # ------------------------------------------------------------------------------ texts
-def waiting_text(topic, kind):
+def waiting_text(topic: str, kind: str) -> str:
     """Text of condition ``waiting``: no message on ``topic`` (of ROS type ``kind``) yet."""
     return f'no message on {topic} yet: publish {kind} there (or remap the topic)'
 
 
-def not_finite_text(topic, value):
+def not_finite_text(topic: str, value: float) -> str:
     """Text of condition ``not_finite`` for ``topic``'s ``value``."""
     return f'{topic} is {value}: no output until a finite value arrives; fix its publisher'
 
 
-def stale_text(topic, stale_timeout_s):
+def stale_text(topic: str, stale_timeout_s: float) -> str:
     """Text of condition ``stale`` (no age in it: a changing text would re-publish)."""
     return (f'{topic} is stale (older than stale_timeout {stale_timeout_s:g} s): no output '
             'until it is fresh; check its publisher or raise stale_timeout')
 
 
-def negative_deflection_text(topic, value):
+def negative_deflection_text(topic: str, value: float) -> str:
     """Text of condition ``negative_deflection``."""
     return (f'{topic} is {value:.6g} m < 0 (wheel off the ground or sign reversed): no '
             'output; publish compression as H >= 0')
 
 
-def pressure_invalid_text(topic, value):
+def pressure_invalid_text(topic: str, value: float) -> str:
     """Text of condition ``pressure_invalid`` (also a NaN/Inf pressure)."""
     return (f'{topic} is {value!r} Pa: no output until a finite pressure > 0 arrives; fix its '
             'publisher')
 
 
-def pressure_stale_text(topic, fallback_Pa):
+def pressure_stale_text(topic: str, fallback_Pa: float) -> str:
     """Text of condition ``pressure_stale``."""
     return (f'{topic} is stale (older than stale_timeout): using inflation pressure '
             f"{fallback_Pa:g} Pa (parameter, or the tire file's), outputs flagged stale_input")
 
 
-def joint_missing_text(joint, topic, names):
+def joint_missing_text(joint: str, topic: str, names: Sequence[str]) -> str:
     """Text of condition ``joint_missing``: ``names`` are the joints the message has."""
     return (f'joint {joint!r} has no velocity in {topic} (joints: '
             f'{", ".join(names[:8]) or "none"}): set wheel_joint to one of them')
 
 
-def no_solution_text(omega, deflection, pressure, missing, flags):
+def no_solution_text(omega: float, deflection: float, pressure: float,
+                     missing: Sequence[str], flags: int) -> str:
     """Text of condition ``no_solution``: ``missing`` names the non-finite required fields."""
     return (f'no finite solution at Ω {omega:g} rad/s, H {deflection:g} m, p0 {pressure:g} Pa '
             f'({", ".join(missing)} undefined; flags: {", ".join(flag_names(flags)) or "none"})'
             ': no output')
 
 
-def out_of_table_text(table):
+def out_of_table_text(table: Any) -> str:
     """Text of condition ``out_of_table``: the table's ranges."""
     low_o, high_o = table.omega_range
     low_h, high_h = table.deflection_range
@@ -173,14 +176,15 @@ def out_of_table_text(table):
 
 
 @functools.lru_cache(maxsize=64)
-def model_flags_text(flags):
+def model_flags_text(flags: int) -> str:
     """Text of condition ``model_flags`` for the WARN flags ``flags`` (built once each)."""
     return ('model flags: ' + ', '.join(flag_names(flags))
             + ' (estimate published; see the flags field of tire_state)')
 
 
 # ------------------------------------------------------------------- scalar checks (node)
-def check_input(name, value, age_s, stale_timeout_s, topic, kind='std_msgs/Float64'):
+def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s: float,
+                topic: str, kind: str = 'std_msgs/Float64') -> Optional[tuple[str, str]]:
     """
     Return ``(condition, text)`` for a wheel speed or deflection that gives no output, or None.
 
@@ -207,7 +211,8 @@ def check_input(name, value, age_s, stale_timeout_s, topic, kind='std_msgs/Float
     return None
 
 
-def check_pressure(value, age_s, stale_timeout_s, topic, fallback_Pa):
+def check_pressure(value: Optional[float], age_s: float, stale_timeout_s: float, topic: str,
+                   fallback_Pa: float) -> tuple[Optional[float], Optional[str], str, int]:
     """
     Return ``(pressure [Pa] or None, condition or None, text, extra flags)``.
 
@@ -225,8 +230,11 @@ def check_pressure(value, age_s, stale_timeout_s, topic, fallback_Pa):
 
 
 # -------------------------------------------------------------- vectorized checks (process)
-def series_conditions(omega, deflection, has_deflection, deflection_stale, pressure_fresh,
-                      pressure_stale, pressure_topic_Pa, solved, flags, has_joint=None):
+def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection: np.ndarray,
+                      deflection_stale: np.ndarray, pressure_fresh: np.ndarray,
+                      pressure_stale: np.ndarray, pressure_topic_Pa: np.ndarray,
+                      solved: np.ndarray, flags: np.ndarray,
+                      has_joint: Optional[np.ndarray] = None) -> dict[str, np.ndarray]:
     """
     Check every wheel-speed message of a recorded wheel at once, as the node checks one.
 
@@ -281,7 +289,7 @@ def series_conditions(omega, deflection, has_deflection, deflection_stale, press
     }
 
 
-def published_mask(conditions):
+def published_mask(conditions: dict[str, np.ndarray]) -> np.ndarray:
     """Return where an input gives an output: no condition that stops outputs."""
     masks = list(conditions.values())
     stopped = np.zeros(masks[0].shape, dtype=bool)
@@ -291,7 +299,7 @@ def published_mask(conditions):
     return ~stopped
 
 
-def levels(conditions):
+def levels(conditions: dict[str, np.ndarray]) -> np.ndarray:
     """Return each input's status level: the worst of its conditions (OK where none)."""
     masks = list(conditions.values())
     level = np.zeros(masks[0].shape, dtype=np.int64)
@@ -300,7 +308,7 @@ def levels(conditions):
     return level
 
 
-def summary_text(counts, flags_seen):
+def summary_text(counts: dict[str, int], flags_seen: int) -> tuple[int, str]:
     """
     Return ``(level, message)`` for a stretch of inputs (``process``'s status per second).
 

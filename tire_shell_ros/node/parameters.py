@@ -9,6 +9,7 @@ shape the ROS graph (QoS, input mode, executor) and are fixed at start-up.
 
 import dataclasses
 import pathlib
+from typing import Any, Iterable, Optional, Union
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -16,6 +17,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.node import Node
 
 from tire_shell_ros.tire_file import resolve_tire_path, TireFileError
 
@@ -25,23 +27,23 @@ class Spec:
     """One node parameter: name, typed default, description, range or choices."""
 
     name: str
-    default: object
+    default: Union[str, float, int, bool]
     description: str
-    low: float = None
-    high: float = None
-    choices: tuple = ()
+    low: Optional[float] = None
+    high: Optional[float] = None
+    choices: tuple[str, ...] = ()
     read_only: bool = False
 
-    def descriptor(self):
+    def descriptor(self) -> ParameterDescriptor:
         """Return the ``ParameterDescriptor`` rclpy enforces and ``ros2 param`` shows."""
         text = self.description
         if self.choices:
             text += ' One of: ' + ', '.join(self.choices) + '.'
-        kwargs = {'description': text, 'read_only': self.read_only}
-        if self.low is not None and isinstance(self.default, float):
+        kwargs: dict[str, Any] = {'description': text, 'read_only': self.read_only}
+        if self.low is not None and self.high is not None and isinstance(self.default, float):
             kwargs['floating_point_range'] = [
                 FloatingPointRange(from_value=float(self.low), to_value=float(self.high))]
-        elif self.low is not None and isinstance(self.default, int):
+        elif self.low is not None and self.high is not None and isinstance(self.default, int):
             kwargs['integer_range'] = [
                 IntegerRange(from_value=int(self.low), to_value=int(self.high), step=1)]
         return ParameterDescriptor(**kwargs)
@@ -120,12 +122,12 @@ class Config:
     executor: str
     diagnostics_period: float
 
-    def replaced(self, changes):
+    def replaced(self, changes: dict[str, Any]) -> 'Config':
         """Return a copy with ``changes`` (name -> value) applied."""
         return dataclasses.replace(self, **changes)
 
 
-def declare(node):
+def declare(node: Node) -> Config:
     """
     Declare every parameter with its descriptor and return the typed ``Config``.
 
@@ -139,13 +141,13 @@ def declare(node):
     return Config(**values)
 
 
-def _check_choice(spec, value):
+def _check_choice(spec: Spec, value: Any) -> Optional[str]:
     if spec.choices and value not in spec.choices:
         return (f'{spec.name} must be one of {", ".join(spec.choices)}; got {value!r}')
     return None
 
 
-def _check_value(name, value):
+def _check_value(name: str, value: Any) -> Optional[str]:
     """Return why ``value`` is not acceptable for parameter ``name``, or None."""
     spec = SPEC_BY_NAME[name]
     reason = _check_choice(spec, value)
@@ -165,7 +167,7 @@ def _check_value(name, value):
     return None
 
 
-def validate(parameters, current=None):
+def validate(parameters: Iterable[Any], current: Optional[Config] = None) -> SetParametersResult:
     """
     Judge a batch of parameter changes (only this node's own names).
 
@@ -199,7 +201,7 @@ def validate(parameters, current=None):
     return SetParametersResult(successful=True)
 
 
-def unknown_overrides(node):
+def unknown_overrides(node: Node) -> list[str]:
     """Return parameter-file names for this node that no spec (nor rclpy) declares."""
     known = set(SPEC_BY_NAME) | {'use_sim_time', 'start_type_description_service'}
     return sorted(name for name in getattr(node, '_parameter_overrides', {})
