@@ -8,6 +8,9 @@ read each message, deserialize it with rclpy, look the table up for one point, b
 serialize the three output messages with rclpy, write them one by one (run on the first
 ``--baseline-seconds`` of the same bag and scaled per message).
 
+Reading alone is measured too: ``BagReader.read_topics`` (what ``process`` reads with) against
+the ``mcap`` library's ``iter_messages`` on the same bag, every message.
+
 Goals (issue 6): >= 1e6 messages/s read+computed+written, i.e. >= 50x real time.
 
     python bench/bench_process.py [--seconds 60] [--baseline-seconds 5]
@@ -71,6 +74,34 @@ def baseline(in_bag, out_bag, table, seconds):
     return count, time.perf_counter() - start
 
 
+def bench_readers(bag):
+    """Messages/s reading ``bag``: BagReader.read_topics (best of 3), .messages, mcap's reader."""
+    from mcap.reader import make_reader
+
+    from tire_shell_ros.bag import BagReader
+    from tire_shell_ros.bag.reader import mcap_files
+
+    ours = []
+    for _attempt in range(3):
+        start = time.perf_counter()
+        with BagReader(bag) as reader:
+            count = sum(len(times) for times, _datas in reader.read_topics().values())
+        ours.append(count / (time.perf_counter() - start))
+    start = time.perf_counter()
+    with BagReader(bag) as reader:
+        one_by_one = sum(1 for _message in reader.messages())
+    one_by_one /= time.perf_counter() - start
+    start = time.perf_counter()
+    theirs = 0
+    for path in mcap_files(bag):
+        with open(path, 'rb') as stream:
+            for _message in make_reader(stream).iter_messages():
+                theirs += 1
+    if theirs != count:
+        raise RuntimeError(f'the readers disagree: {count} and {theirs} messages')
+    return max(ours), one_by_one, theirs / (time.perf_counter() - start)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--seconds', type=float, default=60.0, help='drive length [s]')
@@ -108,6 +139,13 @@ def main():
               f'{slow_rate / (total / args.seconds):>14.2f}')
         print(f'ratio: {fast_rate / slow_rate:.1f}x the baseline; goal >= 1e6 messages/s, '
               f'>= 50x real time ({scale:g} input msgs per bag second)')
+        ours, one_by_one, theirs = bench_readers(drive)
+        print(f'reading the input bag, every message ({best["messages_in"]}):')
+        print(f'{"BagReader.read_topics (best of 3)":<34}{ours:>14.3g}')
+        print(f'{"BagReader.messages (log order)":<34}{one_by_one:>14.3g}')
+        print(f'{"mcap make_reader().iter_messages":<34}{theirs:>14.3g}')
+        print(f'ratio: {ours / theirs:.1f}x the mcap reader (messages: '
+              f'{one_by_one / theirs:.1f}x)')
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -9,6 +9,11 @@ Recorder and writer throughput, each against a baseline measured in the same run
 2. Writer: ``BagWriter.write`` calls per second (raw CDR in, zstd chunks out) against
    ``mcap_ros2.writer.Writer.write_message`` (which serializes from a dict) and
    ``mcap.writer.Writer.add_message`` (raw, no rosbag2 metadata), same messages.
+3. Kill durability: std_msgs/Float64 at 1 kHz (log times 1 ms apart) into ``BagWriter`` and
+   into ``mcap.writer.Writer`` (both with their default chunking, zstd); after every second of
+   log time the file as it is on disk is copied (what a SIGKILL at that moment leaves: the
+   bytes handed to the operating system) and read back with ``BagReader``, which reads
+   unfinished files as far as they go. Reported: the most seconds of messages a kill lost.
 
     ROS_DOMAIN_ID=13 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python bench/bench_recorder.py
 """
@@ -177,6 +182,61 @@ def bench_writer(count):
     return results
 
 
+def bench_kill_loss(seconds, rate_hz=1000.0):
+    """Most seconds of messages lost by a kill at a whole second: (BagWriter, mcap Writer)."""
+    from mcap.writer import CompressionType, Writer as McapWriter
+
+    from tire_shell_ros.bag import BagFormatError, BagReader, BagWriter, ros_schema_text
+    from tire_shell_ros.bag.cdr import encode_float64
+    count = int(seconds * rate_hz)
+    per_second = int(rate_hz)
+    datas = encode_float64(np.arange(count, dtype=float))
+    times = (1_700_000_000_000_000_000 + np.arange(count) * int(1e9 / rate_hz)).tolist()
+    with tempfile.TemporaryDirectory() as workdir:
+        work = pathlib.Path(workdir)
+
+        def lost(path, snapshots):
+            worst = 0
+            for i, (written, data) in enumerate(snapshots):
+                copy = work / f'kill_{i}.mcap'
+                copy.write_bytes(data)
+                try:
+                    with BagReader(copy) as reader:
+                        kept = reader.message_count
+                except BagFormatError:      # not even the header reached the disk
+                    kept = 0
+                worst = max(worst, written - kept)
+                copy.unlink()
+            return worst / rate_hz
+
+        ours_file = work / 'ours' / 'ours_0.mcap'
+        snapshots = []
+        writer = BagWriter(work / 'ours')
+        writer.add_topic('/w', 'std_msgs/msg/Float64')
+        for i, (data, t) in enumerate(zip(datas, times)):
+            writer.write('/w', data, t)
+            if (i + 1) % per_second == 0:
+                snapshots.append((i + 1, ours_file.read_bytes()))
+        writer.finish()
+        ours = lost(ours_file, snapshots)
+
+        theirs_file = work / 'theirs.mcap'
+        snapshots = []
+        with open(theirs_file, 'wb') as stream:
+            writer = McapWriter(stream, compression=CompressionType.ZSTD)
+            writer.start('ros2', 'bench')
+            schema_id = writer.register_schema('std_msgs/msg/Float64', 'ros2msg',
+                                               ros_schema_text('std_msgs/msg/Float64').encode())
+            channel = writer.register_channel('/w', 'cdr', schema_id)
+            for i, (data, t) in enumerate(zip(datas, times)):
+                writer.add_message(channel, t, data, t)
+                if (i + 1) % per_second == 0:
+                    snapshots.append((i + 1, theirs_file.read_bytes()))
+            writer.finish()
+        theirs = lost(theirs_file, snapshots)
+    return ours, theirs
+
+
 def main(argv=None):
     """Run both benchmarks and print the figures with their ratios."""
     parser = argparse.ArgumentParser(description='recorder and writer throughput')
@@ -184,6 +244,8 @@ def main(argv=None):
                         default=[2000, 5000, 10000, 20000, 30000])
     parser.add_argument('--seconds', type=float, default=2.0, help='length of each trial')
     parser.add_argument('--writer-messages', type=int, default=200_000)
+    parser.add_argument('--kill-seconds', type=float, default=40.0,
+                        help='length of the kill-durability recording (log time) [s]')
     parser.add_argument('--skip-recorder', action='store_true')
     args = parser.parse_args(argv)
 
@@ -192,6 +254,10 @@ def main(argv=None):
     ours = results['BagWriter.write']
     for name, rate in results.items():
         print(f'  {name:<26} {rate:12.0f} msg/s   (BagWriter.write / this = {ours / rate:.2f})')
+    ours_lost, theirs_lost = bench_kill_loss(args.kill_seconds)
+    print(f'Killed at any whole second of a {args.kill_seconds:g} s, 1 kHz std_msgs/Float64 '
+          f'recording, at most lost: BagWriter {ours_lost:.3f} s, mcap Writer '
+          f'{theirs_lost:.3f} s of messages')
     if args.skip_recorder:
         return 0
     best = bench_recorder(args.rates, args.seconds)

@@ -8,11 +8,24 @@ included; the reader and repair (bag/reader.py, bag/repair.py) see a file throug
 :class:`FileScan`. This module knows MCAP only: rosbag2's layout on top of it (metadata.yaml,
 QoS and type-hash channel metadata, file splitting) is theirs.
 
-Why hand-written and not the ``mcap`` library (which the tests use as an independent reader):
-the writer closes a chunk by time as well as by size and hands it to the operating system in
-one ``write``, so a killed process loses at most the last second; the reader scans an
+Why hand-written and not the ``mcap`` library (which the tests use as an independent reader
+and writer): the writer closes a chunk by time as well as by size and hands it to the operating
+system in one ``write``, so a killed process loses at most the last second; the reader scans an
 unfinished file as far as it goes and reads a topic with numpy over the message indexes, which
-is what makes offline processing fast.
+is what makes offline processing fast. Measured on 2 cores, each against the ``mcap`` library
+(1.6.0) in the same run:
+
+- kill durability (``bench/bench_recorder.py``): killed at any whole second of a 1 kHz
+  std_msgs/Float64 recording, a :class:`~tire_shell_ros.bag.writer.BagWriter` file lost at
+  most 1.0 s of messages, an ``mcap.writer.Writer`` file (chunks closed by size only, 1 MiB)
+  24 s;
+- reading (``bench/bench_process.py``): every message of a 4-wheel, 1 kHz, 60 s drive (480 000
+  messages) at 3.2 M msg/s with ``BagReader.read_topics`` and 1.1 M msg/s one by one with
+  ``BagReader.messages``, against 77 k msg/s with the library's ``make_reader().iter_messages()``
+  (42 and 14 times; the first ratio was 35 to 42 over three runs); ``tire-shell process`` as a
+  whole then reads, computes and writes 1.19 M msg/s, 60 times real time;
+- writing (``bench/bench_recorder.py``): ``BagWriter.write`` 886 k msg/s against
+  ``Writer.add_message`` 204 k msg/s (4.3 times), ``BagWriter.write_batch`` 3.0 M msg/s.
 """
 
 import mmap
