@@ -1,37 +1,36 @@
 """
-Table reloads: the table asked for last serves, whichever load finishes last.
+Table reloads (``node.table_slot.TableSlot``): the table asked for last serves.
 
-A real ``TireShellNode`` in this process (its own rclpy Context). Its table loader is replaced
-by one that waits for the test's word per request, so the test decides the order in which two
-reloads in flight finish; the loaded tables are real ones (the two shipped tires).
+The slot's loader is replaced by one that waits for the test's word per request, so the test
+decides the order in which reloads in flight finish; the tables are real ones (the two shipped
+tires). test_node.py covers the same path through a live node's parameters.
 """
 
 import threading
 
 import pytest
-import rclpy
 
-from tire_shell_ros.node import tire_shell_node
-from tire_shell_ros.output_policy import ERROR, OK
+from tire_shell_ros import output_policy as policy
+from tire_shell_ros.node.parameters import Config, SPECS
+from tire_shell_ros.node.table_slot import TableLoadError, TableSlot
 from tire_shell_ros.table import default_table
+
+BIAS, BELTED = 'bias_ply_7.50x14', 'belted_7.50x14'
 
 
 @pytest.fixture(scope='module')
 def tables():
-    return {name: default_table(name, 'viscous')
-            for name in ('bias_ply_7.50x14', 'belted_7.50x14')}
+    return {name: default_table(name, 'viscous') for name in (BIAS, BELTED)}
 
 
-@pytest.fixture
-def node():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = tire_shell_node.TireShellNode(context=context, namespace='/reload')
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+class Status:
+    """Collects what the slot reports for the node's 'table' health key."""
+
+    def __init__(self):
+        self.condition, self.text = None, ''
+
+    def __call__(self, condition, text):
+        self.condition, self.text = condition, text
 
 
 class GatedLoader:
@@ -39,64 +38,71 @@ class GatedLoader:
 
     def __init__(self, tables):
         self.tables = tables
-        self.gates = {name: threading.Event() for name in tables}
-        self.gates['no_such_tire'] = threading.Event()
+        self.gates = {name: threading.Event() for name in (*tables, 'no_such_tire')}
 
     def __call__(self, config):
         assert self.gates[config.tire].wait(20.0), f'{config.tire} never released'
         if config.tire not in self.tables:
-            raise tire_shell_node.StartupError(f'cannot load the lookup table: {config.tire}')
+            raise TableLoadError(f'cannot load the lookup table: {config.tire}')
         return self.tables[config.tire]
 
 
-def _request(node, tire):
-    return node._reload_table_async(node.config.replaced({'tire': tire}))
+def _config(**changes):
+    return Config(**{spec.name: spec.default for spec in SPECS}).replaced(changes)
 
 
-@pytest.mark.parametrize('first_done', ['first', 'second'])
-def test_the_last_request_wins_whichever_load_finishes_last(node, tables, monkeypatch,
-                                                             first_done):
-    loader = GatedLoader(tables)
-    monkeypatch.setattr(tire_shell_node, 'load_table', loader)
-    first = _request(node, 'belted_7.50x14')
-    second = _request(node, 'bias_ply_7.50x14')
-    order = [('belted_7.50x14', first), ('bias_ply_7.50x14', second)]
-    if first_done == 'second':
-        order.reverse()
-    for tire, thread in order:
+@pytest.fixture
+def slot():
+    status = Status()
+    slot = TableSlot(_config(), status, lambda _text: None)
+    slot.status = status
+    return slot
+
+
+def _finish(loader, *requests):
+    """Release each (tire, thread) in the order given and wait for its thread."""
+    for tire, thread in requests:
         loader.gates[tire].set()
         thread.join(20.0)
         assert not thread.is_alive()
-    assert node.table is tables['bias_ply_7.50x14']
-    assert node.health.level_of('table') == OK
 
 
-def test_a_failed_earlier_request_does_not_report_over_a_later_success(node, tables,
-                                                                       monkeypatch):
+@pytest.mark.parametrize('finish_order', ['as_asked', 'reversed'])
+def test_the_last_request_wins_whichever_load_finishes_last(slot, tables, finish_order):
     loader = GatedLoader(tables)
-    monkeypatch.setattr(tire_shell_node, 'load_table', loader)
-    failing = _request(node, 'no_such_tire')
-    good = _request(node, 'belted_7.50x14')
-    loader.gates['belted_7.50x14'].set()
-    good.join(20.0)
-    loader.gates['no_such_tire'].set()
-    failing.join(20.0)
-    assert node.table is tables['belted_7.50x14']
-    assert node.health.level_of('table') == OK
+    first = (BELTED, slot.reload(_config(tire=BELTED), loader))
+    second = (BIAS, slot.reload(_config(tire=BIAS), loader))
+    assert slot.status.condition == 'table_loading'
+    _finish(loader, *((first, second) if finish_order == 'as_asked' else (second, first)))
+    assert slot.table is tables[BIAS]
+    assert slot.status.condition is None
 
 
-def test_the_last_request_failing_keeps_the_serving_table_and_says_so(node, tables,
-                                                                      monkeypatch):
-    serving = node.table
+def test_a_failed_earlier_request_does_not_report_over_a_later_success(slot, tables):
     loader = GatedLoader(tables)
-    monkeypatch.setattr(tire_shell_node, 'load_table', loader)
-    good = _request(node, 'belted_7.50x14')
-    failing = _request(node, 'no_such_tire')
-    loader.gates['no_such_tire'].set()
-    failing.join(20.0)
-    loader.gates['belted_7.50x14'].set()
-    good.join(20.0)
-    assert node.table is serving
-    assert node.health.level_of('table') == ERROR
-    _level, message = node.health.summary()
-    assert 'no_such_tire' in message and 'previous table' in message
+    failing = ('no_such_tire', slot.reload(_config(tire='no_such_tire'), loader))
+    good = (BELTED, slot.reload(_config(tire=BELTED), loader))
+    _finish(loader, good, failing)
+    assert slot.table is tables[BELTED]
+    assert slot.status.condition is None
+
+
+def test_the_last_request_failing_keeps_the_serving_table_and_says_so(slot, tables):
+    serving = slot.table
+    loader = GatedLoader(tables)
+    good = (BELTED, slot.reload(_config(tire=BELTED), loader))
+    failing = ('no_such_tire', slot.reload(_config(tire='no_such_tire'), loader))
+    _finish(loader, failing, good)
+    assert slot.table is serving
+    assert policy.level_of(slot.status.condition) == policy.ERROR
+    assert 'no_such_tire' in slot.status.text and 'previous table' in slot.status.text
+
+
+def test_the_fallback_pressure_follows_the_serving_tire(slot, tables):
+    assert slot.fallback_pressure_Pa == tables[BIAS].tire.inflation_pressure_Pa
+    slot.set_pressure_setting(2.0e5)
+    assert slot.fallback_pressure_Pa == 2.0e5
+    slot.set_pressure_setting(0.0)
+    loader = GatedLoader(tables)
+    _finish(loader, (BELTED, slot.reload(_config(tire=BELTED), loader)))
+    assert slot.fallback_pressure_Pa == tables[BELTED].tire.inflation_pressure_Pa

@@ -11,7 +11,6 @@ outside the table are clamped and flagged (WARN).
 
 import functools
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -36,7 +35,7 @@ from tire_shell_ros.node import diagnostics, parameters
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
 from tire_shell_ros.node.recorder import Recorder, ros_type_name, unique_bag_path
 from tire_shell_ros.node.runner import run_nodes, StartupError
-from tire_shell_ros.table import default_table, TableError, TireTable
+from tire_shell_ros.node.table_slot import TableLoadError, TableSlot
 
 NODE_NAME = policy.NODE_NAME
 _OUT_OF_TABLE = int(Flag.OUT_OF_TABLE)
@@ -45,35 +44,6 @@ _MODEL_WARN_FLAGS = int(policy.MODEL_WARN_FLAGS)
 _MIN_CHANGE_INTERVAL_S = 0.1
 _FLOAT64_TYPE = 'std_msgs/msg/Float64'
 _JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
-
-
-def load_table(config):
-    """
-    Load the lookup table ``config`` asks for.
-
-    Parameters
-    ----------
-    config : parameters.Config
-        ``table_path`` (a file, whose own tire is used) or ``tire`` + ``loss_law`` (default
-        table, built and cached on first use).
-
-    Raises
-    ------
-    StartupError
-        With the table/tire error's message (names the file).
-
-    """
-    try:
-        if config.table_path:
-            table = TireTable.load(config.table_path, loss_law=config.loss_law)
-        else:
-            table = default_table(config.tire, loss_law=config.loss_law)
-    except (TableError, OSError, ValueError) as exc:
-        raise StartupError(f'cannot load the lookup table: {exc}') from None
-    # Warm up: the first lookup loads the compiled kernel (~0.3 s). Inside the first
-    # wheel-speed callback it made a 1 kHz stream overflow qos_depth.
-    table.lookup(1.0, 0.02, policy.fallback_pressure_Pa(config.inflation_pressure, table.tire))
-    return table
 
 
 def guarded(role):
@@ -138,7 +108,6 @@ class TireShellNode(Node):
     # ------------------------------------------------------------------ set-up
     def _setup(self):
         self._config = None
-        self._lock = threading.RLock()
         self.health = diagnostics.Health()
         self.add_on_set_parameters_callback(self.on_set_parameters)
         try:
@@ -156,12 +125,10 @@ class TireShellNode(Node):
         for name in parameters.unknown_overrides(self):
             self.get_logger().warning(
                 f'parameter {name!r} is not a tire_shell_node parameter (typo?); ignored')
-        self.table = load_table(config)
-        self._pressure_fallback = policy.fallback_pressure_Pa(config.inflation_pressure,
-                                                              self.table.tire)
-        # Each reload request takes the next number; a loaded table is put in service only if
-        # no later request came meanwhile (the last one asked for wins, not the last to load).
-        self._reload_generation = 0
+        try:
+            self.tables = TableSlot(config, self._report_table, self.get_logger().info)
+        except TableLoadError as exc:
+            raise StartupError(str(exc)) from None
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.inputs = {'wheel_speed': _Input(), 'deflection': _Input(),
@@ -273,62 +240,28 @@ class TireShellNode(Node):
         if new.wheel_joint != old.wheel_joint:
             self._joint_key = new.wheel_joint.encode()
         if new.inflation_pressure != old.inflation_pressure:
-            with self._lock:
-                self._pressure_fallback = policy.fallback_pressure_Pa(new.inflation_pressure,
-                                                                      self.table.tire)
+            self.tables.set_pressure_setting(new.inflation_pressure)
         if (new.publish_mode, new.publish_rate) != (old.publish_mode, old.publish_rate):
             self._apply_publish_mode(new)
         if (new.tire, new.loss_law, new.table_path) != (old.tire, old.loss_law,
                                                         old.table_path):
-            self._reload_table_async(new)
+            self.tables.reload(new)
         if new.record != old.record or (new.record and new.record_path != old.record_path):
             self._stop_recording()
             if new.record:
                 self._start_recording(new)
         self.publish_diagnostics(force=True)
 
-    def _reload_table_async(self, config):
-        """
-        Load the new table off the executor thread; the old one serves until it is ready.
+    @property
+    def table(self):
+        """The lookup table in service (``TableSlot``: reloads swap it)."""
+        return self.tables.table
 
-        Returns the thread doing it. With several reloads in flight, only the table of the
-        last request is put in service (and only its failure is reported), whichever finishes
-        last.
-        """
-        with self._lock:
-            self._reload_generation += 1
-            generation = self._reload_generation
-        self.health.set('table', policy.level_of('table_loading'),
-                        f'loading the table for {config.tire} ({config.loss_law}); outputs use '
-                        'the previous table until then')
-
-        def work():
-            try:
-                table = load_table(config)
-            except StartupError as exc:
-                with self._lock:
-                    if generation != self._reload_generation:
-                        return      # a later request decides what serves
-                    serving = self.table
-                self.health.set('table', policy.level_of('table_reload_failed'),
-                                f'{exc}; still using the previous table '
-                                f'({serving.tire.name}, {serving.loss_law}): fix tire, '
-                                'loss_law or table_path')
-                return
-            with self._lock:
-                if generation != self._reload_generation:
-                    self.get_logger().info(f'table for {config.tire} ({config.loss_law}) '
-                                           'loaded after a later request: not used')
-                    return
-                self.table = table
-                self._pressure_fallback = policy.fallback_pressure_Pa(
-                    self._config.inflation_pressure, table.tire)
+    def _report_table(self, condition, text):
+        if condition is None:
             self.health.clear('table')
-            self.get_logger().info(f'table reloaded: {table.tire.name}, {table.loss_law}')
-
-        thread = threading.Thread(target=work, name='table-reload', daemon=True)
-        thread.start()
-        return thread
+        else:
+            self.health.set('table', policy.level_of(condition), text)
 
     # -------------------------------------------------------------- recording
     def _start_recording(self, config):
@@ -482,7 +415,7 @@ class TireShellNode(Node):
         age_s = 0.0 if entry.value is None else (now_ns - entry.received_ns) * 1e-9
         pressure, condition, text, extra = policy.check_pressure(
             entry.value, age_s, self._config.stale_timeout, self.topics['inflation_pressure'],
-            self._pressure_fallback)
+            self.tables.fallback_pressure_Pa)
         self._set_condition('inflation_pressure', None if condition is None else (condition,
                                                                                   text))
         return pressure, extra
@@ -509,8 +442,7 @@ class TireShellNode(Node):
             health.clear('table_range')
             health.clear('model')
             return None
-        with self._lock:
-            table = self.table
+        table = self.tables.table
         result = table.lookup(omega, deflection, pressure)
         flags = int(result['flags']) | extra
         bad = missing_fields(result)

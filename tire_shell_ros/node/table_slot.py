@@ -1,0 +1,138 @@
+"""
+Which lookup table a tire node serves from, and the reloads that replace it.
+
+Node layer, but no rclpy: ``TireShellNode`` owns one ``TableSlot``, and the tests drive one
+directly. A reload loads on a worker thread while the old table serves; with several reloads in
+flight the last one asked for is put in service (not the last to finish), and only its failure
+is reported. The fallback inflation pressure (``output_policy.fallback_pressure_Pa``) depends on
+the serving table's tire, so it lives here too.
+"""
+
+import threading
+from typing import Callable, Optional
+
+from tire_shell_ros import output_policy as policy
+from tire_shell_ros.node.parameters import Config
+from tire_shell_ros.table import default_table, TableError, TireTable
+
+
+class TableLoadError(Exception):
+    """The table ``config`` asks for cannot be loaded (the message names the file)."""
+
+
+def load_table(config: Config) -> TireTable:
+    """
+    Load the lookup table ``config`` asks for, and warm its compiled lookup up.
+
+    Parameters
+    ----------
+    config : parameters.Config
+        ``table_path`` (a file, whose own tire is used) or ``tire`` + ``loss_law`` (default
+        table, built and cached on first use).
+
+    Raises
+    ------
+    TableLoadError
+        With the table/tire error's message (names the file).
+
+    """
+    try:
+        if config.table_path:
+            table = TireTable.load(config.table_path, loss_law=config.loss_law)
+        else:
+            table = default_table(config.tire, loss_law=config.loss_law)
+    except (TableError, OSError, ValueError) as exc:
+        raise TableLoadError(f'cannot load the lookup table: {exc}') from None
+    # Warm up: the first lookup loads the compiled kernel (~0.3 s). Inside the first
+    # wheel-speed callback it made a 1 kHz stream overflow qos_depth.
+    table.lookup(1.0, 0.02, policy.fallback_pressure_Pa(config.inflation_pressure, table.tire))
+    return table
+
+
+# report(condition or None, text): the slot's status for the node's 'table' health key.
+Report = Callable[[Optional[str], str], None]
+
+
+class TableSlot:
+    """
+    The serving table, swapped atomically by reloads.
+
+    Parameters
+    ----------
+    config : parameters.Config
+        The start-up configuration; its table is loaded here, on the calling thread.
+    report : callable
+        ``report(condition, text)`` with an ``output_policy.CONDITIONS`` name, or
+        ``report(None, '')`` to clear; called from the reload threads.
+    log : callable
+        ``log(text)`` for informational lines.
+
+    Raises
+    ------
+    TableLoadError
+        If the start-up table cannot be loaded.
+
+    """
+
+    def __init__(self, config: Config, report: Report, log: Callable[[str], None]) -> None:
+        self._lock = threading.Lock()
+        self._report = report
+        self._log = log
+        self._generation = 0
+        self._pressure_setting_Pa = config.inflation_pressure
+        self._table = load_table(config)
+        self._fallback_Pa = policy.fallback_pressure_Pa(config.inflation_pressure,
+                                                        self._table.tire)
+
+    @property
+    def table(self) -> TireTable:
+        """The table in service."""
+        return self._table
+
+    @property
+    def fallback_pressure_Pa(self) -> float:
+        """The pressure used while no pressure message is fresh [Pa]."""
+        return self._fallback_Pa
+
+    def set_pressure_setting(self, setting_Pa: float) -> None:
+        """Take a new ``inflation_pressure`` parameter (0: the serving tire's own)."""
+        with self._lock:
+            self._pressure_setting_Pa = setting_Pa
+            self._fallback_Pa = policy.fallback_pressure_Pa(setting_Pa, self._table.tire)
+
+    def reload(self, config: Config,
+               loader: Callable[[Config], TireTable] = load_table) -> threading.Thread:
+        """Start loading the table of ``config``; return the thread that does it."""
+        with self._lock:
+            self._generation += 1
+            generation = self._generation
+        self._report('table_loading', f'loading the table for {config.tire} '
+                     f'({config.loss_law}); outputs use the previous table until then')
+        thread = threading.Thread(target=self._load, args=(config, generation, loader),
+                                  name='table-reload', daemon=True)
+        thread.start()
+        return thread
+
+    def _load(self, config: Config, generation: int,
+              loader: Callable[[Config], TireTable]) -> None:
+        try:
+            table = loader(config)
+        except TableLoadError as exc:
+            with self._lock:
+                if generation != self._generation:
+                    return      # a later request decides what serves
+                serving = self._table
+            self._report('table_reload_failed', f'{exc}; still using the previous table '
+                         f'({serving.tire.name}, {serving.loss_law}): fix tire, loss_law or '
+                         'table_path')
+            return
+        with self._lock:
+            if generation != self._generation:
+                self._log(f'table for {config.tire} ({config.loss_law}) loaded after a later '
+                          'request: not used')
+                return
+            self._table = table
+            self._fallback_Pa = policy.fallback_pressure_Pa(self._pressure_setting_Pa,
+                                                            table.tire)
+        self._report(None, '')
+        self._log(f'table reloaded: {table.tire.name}, {table.loss_law}')
