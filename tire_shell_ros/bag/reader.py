@@ -272,18 +272,26 @@ class BagReader:
 
     # -- messages -------------------------------------------------------------------------------
 
-    def _wanted(self, topics):
+    def _names(self, topics):
+        """Return the topic names ``topics`` asks for (None: every topic of the bag)."""
         if topics is None:
-            wanted = set(self.topics)
-        else:
-            if isinstance(topics, str):
-                topics = [topics]
-            wanted = set(topics)
+            return set(self.topics)
+        return {topics} if isinstance(topics, str) else set(topics)
+
+    def _wanted(self, names):
+        """Return file index -> the channel ids of the topics in ``names``."""
         per_file = {}
         for (file_index, channel_id), topic in self._channel_topic.items():
-            if topic in wanted:
+            if topic in names:
                 per_file.setdefault(file_index, set()).add(channel_id)
         return per_file
+
+    def _extracted(self, sources, per_file):
+        """Yield (file index, channel ids, log times, publish times, datas) of each source."""
+        for source in sources:
+            got = source.file.extract(source, per_file[source.file.index])
+            if got is not None:
+                yield (source.file.index, *got)
 
     def _sources(self, per_file, start_time_ns=None, end_time_ns=None):
         sources = []
@@ -313,7 +321,7 @@ class BagReader:
             Inclusive log-time window [ns].
 
         """
-        per_file = self._wanted(topics)
+        per_file = self._wanted(self._names(topics))
         sources = self._sources(per_file, start_time_ns, end_time_ns)
         i = 0
         while i < len(sources):
@@ -326,12 +334,8 @@ class BagReader:
                 cluster_end = max(cluster_end, sources[i].end_ns)
                 i += 1
             streams = []
-            for rank, source in enumerate(cluster):
-                got = source.file.extract(source, per_file[source.file.index])
-                if got is None:
-                    continue
-                chans, times, pubs, datas = got
-                file_index = source.file.index
+            extracted = self._extracted(cluster, per_file)
+            for rank, (file_index, chans, times, pubs, datas) in enumerate(extracted):
                 topic_of = {cid: self._channel_topic[(file_index, cid)] for cid in set(
                     chans.tolist())}
                 type_of = {cid: self.topics[t].msg_type for cid, t in topic_of.items()}
@@ -354,17 +358,11 @@ class BagReader:
         One pass over the chunks, vectorized with the message indexes; the fast path for
         offline processing.
         """
-        per_file = self._wanted(topics)
-        names = set(self.topics) if topics is None else (
-            {topics} if isinstance(topics, str) else set(topics))
+        names = self._names(topics)
+        per_file = self._wanted(names)
         times: dict[str, list[np.ndarray]] = {t: [] for t in names if t in self.topics}
         datas: dict[str, list[bytes]] = {t: [] for t in names if t in self.topics}
-        for source in self._sources(per_file):
-            got = source.file.extract(source, per_file[source.file.index])
-            if got is None:
-                continue
-            chans, ts, _pubs, ds = got
-            file_index = source.file.index
+        for file_index, chans, ts, _pubs, ds in self._extracted(self._sources(per_file), per_file):
             unique = np.unique(chans)
             for cid in unique.tolist():
                 topic = self._channel_topic[(file_index, cid)]

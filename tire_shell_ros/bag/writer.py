@@ -186,12 +186,16 @@ class BagWriter:
             channel.offsets = array('Q')
             channel.batch_index = []
 
-    def _emit(self, data):
-        """Hand bytes of the data section to the OS; a failure poisons the writer."""
+    def _check_open(self):
+        """Raise if the writer cannot write any more: it failed, or the bag is finished."""
         if self._error is not None:
             raise BagWriteError(self._error)
         if self._fd is None:
             raise BagError(f'{self.path}: the bag is finished; nothing more can be written')
+
+    def _emit(self, data):
+        """Hand bytes of the data section to the OS; a failure poisons the writer."""
+        self._check_open()
         view = memoryview(data)
         try:
             while view:
@@ -322,11 +326,8 @@ class BagWriter:
                 self._close_chunk()
 
     def _refuse(self, topic: str) -> NoReturn:
-        """Raise why a write cannot be taken: unknown topic, failed or finished writer."""
-        if self._error is not None:
-            raise BagWriteError(self._error)
-        if self._fd is None:
-            raise BagError(f'{self.path}: the bag is finished; nothing more can be written')
+        """Raise why a write cannot be taken: failed or finished writer, or unknown topic."""
+        self._check_open()
         raise BagError(f'{self.path}: topic {topic} was not added (call add_topic first)')
 
     def _chunk_due(self, now):
