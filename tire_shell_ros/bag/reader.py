@@ -18,6 +18,7 @@ from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
+import yaml
 
 from tire_shell_ros.bag import metadata as md
 from tire_shell_ros.bag.errors import BagError, BagFormatError
@@ -179,7 +180,6 @@ class BagReader:
             text = scan.metadata.get('rosbag2', {}).get('serialized_metadata')
             if text:
                 try:
-                    import yaml
                     data = yaml.safe_load(text)
                 except Exception:  # noqa: BLE001 - a bad embedded record is only advisory
                     continue
