@@ -1,22 +1,23 @@
 """
-Ctrl-C at the worst moment for ``tire_shell_record`` (issue 8), made deterministic.
+Ctrl-C at the worst moment (issue 8), made deterministic, for the runner every executable uses.
 
-``tire_shell_record`` handles SIGINT/SIGTERM with a Python handler (``record._interrupt``).
-CPython runs a handler between two bytecodes, so under load it lands anywhere, also inside
-``BagWriter.write`` or ``_close_chunk``. It used to raise ``KeyboardInterrupt`` there and left
-a half-updated writer to finish (2 of 25 live SIGINTs broke a bag); now it only sets
-``record.STOP``, which the take loop checks between takes. These tests call the handler at
-every line the writer runs (a trace function calls ``record._interrupt`` there, which is what a
-signal arriving at that line does), stop as the take loop does, finish the bag as ``main``
-would and read it back with CRC checks; and raise the signal during start-up, before the take
-loop runs. The node's bag is not affected: rclpy's own SIGINT/SIGTERM handlers only shut the
-context down and ``destroy_node`` finishes the bag (test_reliability_faults.py); when the
-shutdown lands between two executor waits rclpy raises ``RCLError`` instead of
-``ExternalShutdownException``, which the node's ``main`` now treats as the shutdown it is.
+Every tire_shell executable runs on ``node/runner.py``: SIGINT and SIGTERM only ask to stop (a
+``runner.StopRequest``), and the loops look at that request between two callbacks, takes or
+publishes. CPython runs a signal's Python handler between two bytecodes, so under load it
+lands anywhere, also inside ``BagWriter.write`` or ``_close_chunk``; a handler that raised
+``KeyboardInterrupt`` there left a half-updated writer to finish (2 of 25 live SIGINTs broke a
+bag). These tests raise a real SIGINT at every line the writer runs (a trace function calls
+``signal.raise_signal`` there) under ``runner.stop_on_signals``, stop as the recorder's take
+loop does, finish the bag as ``tire_shell_record`` does and read it back with CRC checks;
+raise the signal during start-up, before the take loop runs; force a context shutdown between
+two executor waits; and check that a stop wakes an executor that nothing else would wake.
 """
 
+import os
 import signal
 import sys
+import threading
+import time
 
 from mcap.reader import make_reader
 import pytest
@@ -24,23 +25,26 @@ import yaml
 
 from tire_shell_ros.bag import BagError, BagReader, BagWriter, writer as writer_module
 from tire_shell_ros.bag.cdr import encode_float64
+from tire_shell_ros.node import runner
 from tire_shell_ros.ros import record
 
 TOPIC = '/ri/wheel_speed'
 PRIMED = 40     # messages written before the interrupt window
 IN_WINDOW = 20  # messages written while the interrupt may come (chunk closes included)
 CHUNK_SIZE = 600  # small, so chunks close inside the window too
+# Generous: reached only when a stop does not wake the executor (the failure looked for).
+NOT_WOKEN_S = 60.0
 
 
 def _interrupt_at_line(k):
-    """Return a trace function that calls the recorder's signal handler at writer line ``k``."""
+    """Return a trace function that raises SIGINT at writer line ``k``."""
     seen = [0]
 
-    def local(frame, event, _arg):
+    def local(_frame, event, _arg):
         if event == 'line':
             seen[0] += 1
             if seen[0] == k:
-                record._interrupt(signal.SIGINT, frame)
+                signal.raise_signal(signal.SIGINT)
         return local
 
     def tracer(frame, _event, _arg):
@@ -49,28 +53,28 @@ def _interrupt_at_line(k):
 
 
 def _record_with_interrupt(bag, k):
-    """Write as Recorder.spin does, interrupt at line ``k``, finish as main does."""
+    """Write as Recorder.spin does, SIGINT at line ``k``, finish as tire_shell_record does."""
     writer = BagWriter(bag, chunk_size=CHUNK_SIZE)
     writer.add_topic(TOPIC, 'std_msgs/msg/Float64')
     datas = encode_float64(range(PRIMED + IN_WINDOW))
     for i in range(PRIMED):
         writer.write(TOPIC, datas[i], 1_000_000_000 + i * 1_000_000)
     tracer, seen = _interrupt_at_line(k)
-    record.STOP.clear()
-    sys.settrace(tracer)
-    try:
-        for i in range(PRIMED, PRIMED + IN_WINDOW):
-            if record.STOP.is_set():      # Recorder.spin checks between takes
-                break
-            writer.write(TOPIC, datas[i], 1_000_000_000 + i * 1_000_000)
-            writer.flush_if_due()
-    finally:
-        sys.settrace(None)
-    interrupted = record.STOP.is_set()
-    record.STOP.clear()
+    stop = runner.StopRequest()
+    with runner.stop_on_signals(stop):
+        sys.settrace(tracer)
+        try:
+            for i in range(PRIMED, PRIMED + IN_WINDOW):
+                if stop.is_set():      # Recorder.spin checks between takes
+                    break
+                writer.write(TOPIC, datas[i], 1_000_000_000 + i * 1_000_000)
+                writer.flush_if_due()
+        finally:
+            sys.settrace(None)
+    interrupted = stop.is_set()
     problems = []
     try:
-        writer.finish()          # main's finally; it reports BagError, anything else escapes
+        writer.finish()          # record.finish_bag: it reports BagError, anything else escapes
     except BagError as exc:
         problems.append(f'finish: {exc}')
     except Exception as exc:  # noqa: BLE001 - what would be a traceback in main
@@ -104,7 +108,7 @@ def _check_bag(bag):
 
 
 def test_sigint_anywhere_in_a_write_leaves_a_whole_bag(tmp_path):
-    """The handler only sets record.STOP, at any line of the writer; the bag stays whole."""
+    """A SIGINT at any line of the writer only asks to stop; the bag stays whole."""
     failures = {}
     k = 0
     while True:
@@ -148,8 +152,9 @@ def test_the_window_covers_chunk_closes(tmp_path):
 
 @pytest.fixture
 def restore_signals():
+    """Yield the SIGINT/SIGTERM handlers in force; put them back after the test."""
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    yield
+    yield saved
     import rclpy
     rclpy.try_shutdown()
     for sig, handler in saved.items():
@@ -170,13 +175,21 @@ def test_sigint_during_start_up_finishes_the_bag(tmp_path, monkeypatch, restore_
         code = record.main(['tire_shell_record', '-o', str(bag), '/ri/never'])
     except KeyboardInterrupt:
         code = 'KeyboardInterrupt escaped main (a traceback)'
-    assert code in (0, 130), code
+    assert code == 0, code
     assert _check_bag(bag) == []
+    # The runner put back the handlers it found.
+    assert {sig: signal.getsignal(sig) for sig in restore_signals} == restore_signals
 
 
 def test_node_main_exits_cleanly_when_the_signal_lands_between_two_waits(
         tmp_path, monkeypatch, restore_signals):
-    """Seen live (test_reliability_faults, 1 SIGTERM of 4); here the race is forced."""
+    """
+    A context shut down between two executor waits is a shutdown, not a fault.
+
+    Seen live (test_reliability_faults, 1 SIGTERM of 4) when rclpy's own handlers shut the
+    context down; the runner no longer installs them, but a shutdown from elsewhere (another
+    thread, a launch system's context) takes the same path. Here the race is forced.
+    """
     import rclpy
     import rclpy.executors
 
@@ -204,3 +217,81 @@ def test_node_main_exits_cleanly_when_the_signal_lands_between_two_waits(
         monkeypatch.undo()
     assert _check_bag(bag) == []
     assert code == 0, code
+
+
+def _blocked_in_executor_wait(thread_id):
+    """Tell whether thread ``thread_id`` waits in an executor with no Python frame above it."""
+    frame = sys._current_frames().get(thread_id)
+    if frame is None:
+        return False
+    name = frame.f_code.co_name
+    # SingleThreadedExecutor waits in its wait set from _wait_for_ready_callbacks; the
+    # EventsExecutor in C++ under runner.spin.
+    return name == '_wait_for_ready_callbacks' or (
+        name == 'spin' and frame.f_code.co_filename == runner.__file__)
+
+
+@pytest.mark.parametrize('executor', ['single_threaded', 'events'])
+def test_a_signal_wakes_an_executor_nothing_else_wakes(monkeypatch, restore_signals, executor):
+    """
+    No timer, no message, an hour's backstop: a SIGINT alone ends the spin, exit code 0.
+
+    The signal comes once the main thread is blocked in the executor's wait (in C, where no
+    Python handler runs): the runner's watcher thread reads it from the wakeup pipe and wakes
+    the executor. If nothing wakes it, a shutdown after NOT_WOKEN_S ends the test, failed.
+    """
+    import rclpy
+
+    monkeypatch.setattr(runner, 'SIGNAL_CHECK_S', 3600.0)
+    main_thread = threading.get_ident()
+    failures = []
+
+    def interrupt_when_blocked():
+        deadline = time.monotonic() + NOT_WOKEN_S
+        while not _blocked_in_executor_wait(main_thread):
+            if time.monotonic() > deadline:
+                failures.append('the main thread was never seen waiting in the executor')
+                rclpy.try_shutdown()
+                return
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGINT)
+        if not finished.wait(NOT_WOKEN_S):
+            failures.append('the signal did not wake the executor')
+            rclpy.try_shutdown()
+
+    finished = threading.Event()
+    sender = threading.Thread(target=interrupt_when_blocked, daemon=True)
+
+    def create(nodes):
+        nodes.append(rclpy.create_node('ri_idle'))
+        sender.start()
+
+    try:
+        code = runner.run_nodes(create, ['ri'], label='ri', executor=executor)
+    finally:
+        finished.set()
+        sender.join()
+    assert failures == []
+    assert code == 0
+
+
+def test_start_up_error_is_one_line_and_exit_code_2(capsys, restore_signals):
+    import rclpy
+
+    def create(nodes):
+        nodes.append(rclpy.create_node('ri_failing'))
+        raise runner.StartupError('parameter x: bad')
+
+    code = runner.run_nodes(create, ['ri'], label='ri_label')
+    assert code == 2
+    assert capsys.readouterr().err.splitlines() == ['ri_label: parameter x: bad']
+    assert not rclpy.ok()
+
+
+def test_split_ros_args_keeps_bare_remaps_for_the_program():
+    own, ros = runner.split_ros_args([
+        'prog', 'bag', '--remap', '/a:=/b', '--ros-args', '-r', '__ns:=/x', '--', '--loop',
+        '--ros-args', '-p', 'use_sim_time:=true'])
+    assert own == ['bag', '--remap', '/a:=/b', '--loop']
+    assert ros == ['prog', '--ros-args', '-r', '__ns:=/x', '--', '--ros-args', '-p',
+                   'use_sim_time:=true']

@@ -19,7 +19,7 @@ import sys
 
 from rclpy.exceptions import InvalidNamespaceException
 
-from tire_shell_ros.node.runner import run_nodes, StartupError
+from tire_shell_ros.node.runner import run_nodes, split_ros_args, StartupError
 from tire_shell_ros.node.tire_shell_node import TireShellNode
 
 PROGRAM = 'tire_shell_wheels'
@@ -37,31 +37,17 @@ def parse_wheels(text):
     return tuple(wheels)
 
 
-def _ros_args(argv):
-    """Return the tokens after ``--ros-args`` (up to ``--``), where rcl reads its arguments."""
-    tokens, inside = [], False
-    for token in argv:
-        if token == '--ros-args':
-            inside = True
-        elif token == '--' and inside:
-            inside = False
-        elif inside:
-            tokens.append(token)
-    return tokens
-
-
 def main(args=None):
     """Entry point of the ``tire_shell_wheels`` console script (``--ros-args`` welcome)."""
-    from rclpy.utilities import remove_ros_args
-
     argv = list(sys.argv if args is None else args)
+    own_args, ros_args = split_ros_args(argv)
     parser = argparse.ArgumentParser(
         prog=PROGRAM, description='Run several tire_shell_node wheels in one process.',
         epilog='ROS arguments (--ros-args --params-file FILE ...) apply to every wheel.')
     parser.add_argument('--wheels', type=parse_wheels, default=DEFAULT_WHEELS,
                         help='wheel namespaces, comma separated (default: fl,fr,rl,rr)')
-    options = parser.parse_args(remove_ros_args(argv)[1:])
-    if any(token.startswith('__ns:=') or ':__ns:=' in token for token in _ros_args(argv)):
+    options = parser.parse_args(own_args)
+    if any(token.startswith('__ns:=') or ':__ns:=' in token for token in ros_args):
         print(f'{PROGRAM}: -r __ns:= would put every wheel of this process in one namespace; '
               'name the wheels with --wheels instead', file=sys.stderr)
         return 2
@@ -74,7 +60,7 @@ def main(args=None):
                 raise StartupError(f'wheel {wheel!r} is not a valid namespace: {exc}') from None
             nodes.append(node)
 
-    return run_nodes(create, argv, label=PROGRAM)
+    return run_nodes(create, ros_args, label=PROGRAM)
 
 
 if __name__ == '__main__':

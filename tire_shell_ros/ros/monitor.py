@@ -17,7 +17,6 @@ Parameters (read-only, set at start-up with ``--ros-args -p name:=value``): ``po
 """
 
 import functools
-import importlib
 import sys
 
 import foxglove
@@ -29,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from tire_shell_ros.bag import BagError, ros_schema_text
 from tire_shell_ros.node.runner import run_nodes
+from tire_shell_ros.ros.message_types import message_class, MessageTypeError
 
 NODE_NAME = 'tire_shell_monitor'
 SERVER_NAME = 'tire_shell_ros'
@@ -55,29 +55,6 @@ def is_tire_topic(topic):
 
     """
     return topic == DIAGNOSTICS_TOPIC or topic.rsplit('/', 1)[-1] in TIRE_TOPIC_BASENAMES
-
-
-def message_class(type_name):
-    """
-    Import the Python class of a ROS message type.
-
-    Parameters
-    ----------
-    type_name : str
-        ``pkg/msg/Type`` as the graph reports it.
-
-    """
-    package, kind, name = _split_type(type_name)
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
-
-
-def _split_type(type_name):
-    parts = type_name.split('/')
-    if len(parts) == 2:
-        parts = [parts[0], 'msg', parts[1]]
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f'not a ROS message type name: {type_name!r}')
-    return parts
 
 
 class TireMonitor(Node):
@@ -169,7 +146,7 @@ class TireMonitor(Node):
             # The bag layer's text, so a live channel and a recorded one carry the same schema.
             schema = Schema(name=type_name, encoding='ros2msg',
                             data=ros_schema_text(type_name).encode('utf-8'))
-        except (ImportError, AttributeError, BagError, ValueError) as err:
+        except (MessageTypeError, BagError) as err:
             self._skip(topic, f'type {type_name} is not installed here ({err})')
             return
         channel = Channel(topic, schema=schema, message_encoding='cdr', context=self._fox_context,

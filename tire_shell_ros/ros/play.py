@@ -12,19 +12,30 @@ written by rosbags or by this package.
 """
 
 import argparse
-import signal
+import functools
 import sys
 import time
 
+import rclpy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
 from tire_shell_ros.bag import BagError, BagReader
-from tire_shell_ros.ros.record import import_message_type, only_ros_args, strip_ros_args
+from tire_shell_ros.node.runner import run, split_ros_args, StartupError
+from tire_shell_ros.ros.message_types import message_class, MessageTypeError
 
 NODE_NAME = 'tire_shell_play'
+PROGRAM = NODE_NAME
+# How long, at the end, reliable subscribers may take to acknowledge the last samples before
+# the publishers (and their history) go away [s].
+ACK_TIMEOUT_S = 1.0
+# How often the graph is looked at while waiting for subscribers [s].
+SUBSCRIBER_CHECK_S = 0.02
 
 
 def build_parser():
     """Command-line interface."""
-    parser = argparse.ArgumentParser(prog='tire_shell_play', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n')[0])
     parser.add_argument('bag', help='bag folder or .mcap file')
     parser.add_argument('-r', '--rate', type=float, default=1.0,
                         help='playback speed factor (2: twice as fast)')
@@ -60,7 +71,6 @@ def parse_remaps(items):
 
 def publisher_qos(offered, depth):
     """QoS for replaying a topic: the recorded offer if all publishers agreed, else defaults."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     reliability = ReliabilityPolicy.RELIABLE
     durability = DurabilityPolicy.VOLATILE
     if offered:
@@ -75,11 +85,18 @@ def publisher_qos(offered, depth):
 
 
 class Player:
-    """Publishers for a bag's topics and the timed publish loop."""
+    """
+    Publishers for a bag's topics and the timed publish loop.
 
-    def __init__(self, node, reader, *, topics=None, remaps=None, depth=1000, clock_hz=0.0):
+    ``stop`` (``runner.StopRequest``) ends every wait and the publish loop between two
+    messages.
+    """
+
+    def __init__(self, node, reader, stop, *, topics=None, remaps=None, depth=1000,
+                 clock_hz=0.0):
         self.node = node
         self.reader = reader
+        self.stop = stop
         self.publishers = {}
         self.skipped = {}
         self.counts = {}
@@ -90,8 +107,9 @@ class Player:
             if topic not in reader.topics:
                 self.skipped[topic] = 'not in the bag'
         for topic, info in wanted.items():
-            msg_class = import_message_type(info.msg_type)
-            if msg_class is None:
+            try:
+                msg_class = message_class(info.msg_type)
+            except MessageTypeError:
                 self.skipped[topic] = f'type {info.msg_type or "?"} is not installed'
                 continue
             if info.serialization_format not in ('cdr', ''):
@@ -114,8 +132,16 @@ class Player:
         while time.monotonic() < deadline:
             if all(p.get_subscription_count() >= count for p in self.publishers.values()):
                 return True
-            time.sleep(0.02)
+            if self.stop.wait(SUBSCRIBER_CHECK_S):
+                return False
         return False
+
+    def wait_for_acknowledgements(self, timeout_s=ACK_TIMEOUT_S):
+        """Wait until reliable subscribers have every sample published (or the timeout)."""
+        deadline = time.monotonic() + timeout_s
+        for publisher in self.publishers.values():
+            left_s = max(deadline - time.monotonic(), 0.0)
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(left_s * 1e9)))
 
     def _publish_clock(self, bag_time_ns):
         msg = self._clock_msg
@@ -133,6 +159,7 @@ class Player:
         bag_start = None
         next_clock = 0.0
         publishers = self.publishers
+        stop = self.stop
         for msg in self.reader.messages(topics=list(publishers), start_time_ns=start_ns):
             if wall_start is None:
                 wall_start = time.monotonic()
@@ -148,82 +175,83 @@ class Player:
                     break
                 if self.clock_publisher is not None:
                     delay = min(delay, max(next_clock - now, 0.0))
-                time.sleep(delay)
+                if stop.wait(delay):
+                    return sent
+            if stop.is_set():
+                return sent
             publishers[msg.topic].publish(msg.data)
             self.counts[msg.topic] += 1
             sent += 1
         return sent
 
+    def report(self):
+        """Print how many messages were published, in all and per topic."""
+        print(f'Published {sum(self.counts.values())} messages', flush=True)
+        for topic, count in sorted(self.counts.items()):
+            print(f'  {topic}: {count}', flush=True)
 
-def _interrupt(_signum, _frame):
-    raise KeyboardInterrupt
+
+def play(args, reader, remaps, stop):
+    """
+    Play ``reader``'s bag as ``args`` asks until it ends (or ``stop``); return the exit code.
+
+    The body ``main`` gives ``runner.run``: rclpy is up, SIGINT and SIGTERM set ``stop``.
+    Nothing to play is a start-up error (exit code 2), a bag that fails while playing exit
+    code 1.
+    """
+    node = rclpy.create_node(NODE_NAME)
+    player = None
+    try:
+        player = Player(node, reader, stop, topics=args.topics, remaps=remaps,
+                        depth=args.qos_depth, clock_hz=args.clock)
+        for topic, reason in sorted(player.skipped.items()):
+            print(f'Skipping {topic}: {reason}', file=sys.stderr, flush=True)
+        if not player.publishers:
+            raise StartupError(f'nothing to play in {args.bag}')
+        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
+                args.wait_for_subscribers, max(args.min_subscribers, 1)) and not stop.is_set():
+            print(f'{PROGRAM}: note: not every topic has a subscriber; playing anyway',
+                  file=sys.stderr)
+        if args.delay > 0:
+            stop.wait(args.delay)
+        print(f'Playing {reader.path} ({len(player.publishers)} topics, rate {args.rate})',
+              flush=True)
+        while not stop.is_set():
+            player.play_once(rate=args.rate, start_offset_s=args.start_offset)
+            if not args.loop:
+                break
+    except BagError as exc:
+        print(f'{PROGRAM}: error: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        if player is not None:
+            player.report()
+            player.wait_for_acknowledgements()
+        node.destroy_node()
+    return 0
 
 
 def main(argv=None):
     """Entry point of ``tire_shell_play``."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    if argv is None:
-        argv = sys.argv
-    args = build_parser().parse_args(strip_ros_args(argv))
+    own_args, ros_args = split_ros_args(sys.argv if argv is None else argv)
+    args = build_parser().parse_args(own_args)
     if args.rate <= 0:
-        print('tire_shell_play: error: --rate must be > 0', file=sys.stderr)
+        print(f'{PROGRAM}: error: --rate must be > 0', file=sys.stderr)
         return 2
     try:
         remaps = parse_remaps(args.remap)
         reader = BagReader(args.bag)
     except (ValueError, BagError) as exc:
-        print(f'tire_shell_play: error: {exc}', file=sys.stderr)
+        print(f'{PROGRAM}: error: {exc}', file=sys.stderr)
         return 2
-    for path, problem in reader.problems().items():
-        print(f'tire_shell_play: note: {path} is unfinished ({problem}); playing what it holds',
-              file=sys.stderr)
-    rclpy.init(args=only_ros_args(argv), signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    node = rclpy.create_node(NODE_NAME)
-    code = 0
-    player = None
     try:
-        player = Player(node, reader, topics=args.topics, remaps=remaps, depth=args.qos_depth,
-                        clock_hz=args.clock)
-        for topic, reason in sorted(player.skipped.items()):
-            print(f'Skipping {topic}: {reason}', file=sys.stderr, flush=True)
-        if not player.publishers:
-            print(f'tire_shell_play: error: nothing to play in {args.bag}', file=sys.stderr)
-            code = 2
-        else:
-            if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
-                    args.wait_for_subscribers, max(args.min_subscribers, 1)):
-                print('tire_shell_play: note: not every topic has a subscriber; playing anyway',
-                      file=sys.stderr)
-            if args.delay > 0:
-                time.sleep(args.delay)
-            print(f'Playing {reader.path} ({len(player.publishers)} topics, rate {args.rate})',
-                  flush=True)
-            while True:
-                player.play_once(rate=args.rate, start_offset_s=args.start_offset)
-                if not args.loop:
-                    break
-    except KeyboardInterrupt:
-        pass
-    except BagError as exc:
-        print(f'tire_shell_play: error: {exc}', file=sys.stderr)
-        code = 1
+        for path, problem in reader.problems().items():
+            print(f'{PROGRAM}: note: {path} is unfinished ({problem}); playing what it holds',
+                  file=sys.stderr)
+        return run(functools.partial(play, args, reader, remaps), ros_args,
+                   label=f'{PROGRAM}: error')
     finally:
-        if player is not None:
-            total = sum(player.counts.values())
-            print(f'Published {total} messages', flush=True)
-            for topic, count in sorted(player.counts.items()):
-                print(f'  {topic}: {count}', flush=True)
-            # Give reliable subscribers a moment to fetch the last samples before the
-            # publishers (and their history) go away.
-            time.sleep(0.2)
-        node.destroy_node()
-        rclpy.try_shutdown()
         reader.close()
-    return code
 
 
 if __name__ == '__main__':

@@ -14,67 +14,21 @@ and ``tire-shell bag repair`` finishes the file.
 
 import argparse
 import contextlib
-import importlib
-import signal
+import functools
 import sys
-import threading
 import time
 
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tire_shell_ros.bag import BagError, BagWriter, metadata as md
+from tire_shell_ros.node.runner import run, split_ros_args, StartupError
+from tire_shell_ros.ros.message_types import message_class, MessageTypeError
 
 NODE_NAME = 'tire_shell_record'
+PROGRAM = NODE_NAME
 _HIDDEN = ('/parameter_events', '/rosout')
-
-
-def import_message_type(type_name):
-    """Return the Python class of ``pkg/msg/Type``, or None if it cannot be imported."""
-    parts = type_name.split('/')
-    if len(parts) == 2:
-        parts = [parts[0], 'msg', parts[1]]
-    if len(parts) != 3:
-        return None
-    try:
-        module = importlib.import_module(f'{parts[0]}.{parts[1]}')
-        return getattr(module, parts[2])
-    except (ImportError, AttributeError):
-        return None
-
-
-def strip_ros_args(argv):
-    """
-    Drop ``--ros-args ... [--]`` blocks from ``argv[1:]``, keeping ``OLD:=NEW`` tokens.
-
-    rclpy's ``remove_ros_args`` also drops bare ``a:=b`` tokens (the deprecated remap syntax),
-    which would swallow the value of ``tire_shell_play --remap OLD:=NEW``.
-    """
-    kept = []
-    inside = False
-    for token in list(argv)[1:]:
-        if token == '--ros-args':
-            inside = True
-        elif inside and token == '--':
-            inside = False
-        elif not inside:
-            kept.append(token)
-    return kept
-
-
-def only_ros_args(argv):
-    """``argv[0]`` plus the ``--ros-args ... [--]`` blocks: what rclpy.init should see."""
-    kept = list(argv)[:1]
-    inside = False
-    for token in list(argv)[1:]:
-        if token == '--ros-args':
-            inside = True
-            kept.append(token)
-        elif inside and token == '--':
-            inside = False
-            kept.append(token)
-        elif inside:
-            kept.append(token)
-    return kept
 
 
 def _duration_dict(duration):
@@ -114,7 +68,7 @@ def request_qos(endpoint_infos, depth):
 
 def build_parser():
     """Command-line interface."""
-    parser = argparse.ArgumentParser(prog='tire_shell_record', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n')[0])
     parser.add_argument('topics', nargs='*', metavar='TOPIC', help='topics to record')
     parser.add_argument('-o', '--output', required=True, metavar='BAG_DIR',
                         help='bag folder to create')
@@ -166,8 +120,9 @@ class Recorder:
             if self.record_all and topic in _HIDDEN:
                 continue
             type_name = graph[topic][0]
-            msg_class = import_message_type(type_name)
-            if msg_class is None:
+            try:
+                msg_class = message_class(type_name)
+            except MessageTypeError:
                 self.skipped.add(topic)
                 self.node.get_logger().warning(
                     f'skipping {topic}: type {type_name} is not installed')
@@ -189,24 +144,37 @@ class Recorder:
         """Named topics not (yet) subscribed."""
         return [t for t in self.wanted if t not in self.subscriptions and t not in self.skipped]
 
-    def spin(self, context, *, period_s, duration_s=0.0):
+    def spin(self, stop, *, period_s, duration_s=0.0):
         """
-        Wait for messages and drain every ready subscription, until interrupted.
+        Wait for messages and drain every ready subscription, until ``stop`` is set.
 
         A plain loop over an rcl wait set instead of an rclpy executor: each wake-up takes
         every queued message of every ready subscription (``take_message`` in a loop), so the
         per-message cost is one take and one :meth:`BagWriter.write`, which is what lets one
-        Python process keep up with tens of thousands of messages per second.
+        Python process keep up with tens of thousands of messages per second. ``stop``
+        (``runner.StopRequest``) is looked at between two takes, never inside a write, and its
+        guard condition in the wait set ends a wait at once. Every ``period_s`` [s] the graph
+        is looked at for new topics and a chunk older than the bag's limit is closed; after
+        ``duration_s`` [s] (0: never) the loop ends by itself.
         """
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        guard = self.node.create_guard_condition(_unused_callback)
+        stop.add_waker(guard.trigger)
+        try:
+            self._take_until(stop, guard, period_s, duration_s)
+        finally:
+            stop.remove_waker(guard.trigger)
+            self.node.destroy_guard_condition(guard)
+
+    def _take_until(self, stop, guard, period_s, duration_s):
+        context = self.node.context
         started = time.monotonic()
         next_house_keeping = started
-        timeout_ns = int(min(period_s, STOP_CHECK_S) * 1e9)
+        timeout_ns = int(period_s * 1e9)
         write = self.writer.write
         now_ns = time.time_ns
         use_sim_time = self.use_sim_time
         clock = self.clock
-        while context.ok() and not STOP.is_set():
+        while context.ok() and not stop.is_set():
             now = time.monotonic()
             if now >= next_house_keeping:
                 self.discover()
@@ -215,17 +183,16 @@ class Recorder:
                 if duration_s and now - started >= duration_s:
                     return
             subs = list(self.subscriptions.items())
-            if not subs:
-                time.sleep(period_s)
-                continue
             with contextlib.ExitStack() as stack:
                 for _topic, sub in subs:
                     stack.enter_context(sub.handle)
+                stack.enter_context(guard.handle)
                 stack.enter_context(context.handle)
-                wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, context.handle)
+                wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
                 wait_set.clear_entities()
                 for _topic, sub in subs:
                     wait_set.add_subscription(sub.handle)
+                wait_set.add_guard_condition(guard.handle)
                 wait_set.wait(timeout_ns)
                 ready = wait_set.get_ready_entities('subscription')
                 for topic, sub in subs:
@@ -234,7 +201,7 @@ class Recorder:
                     take = sub.handle.take_message
                     msg_type = sub.msg_type
                     for _ in range(100_000):
-                        if STOP.is_set():
+                        if stop.is_set():
                             return
                         got = take(msg_type, True)
                         if got is None:
@@ -246,71 +213,55 @@ class Recorder:
                                   info.get('source_timestamp') or log_time)
                         except BagError as exc:
                             self.error = exc
-                            print(f'tire_shell_record: error: {exc}', file=sys.stderr, flush=True)
+                            print(f'{PROGRAM}: error: {exc}', file=sys.stderr, flush=True)
                             return
 
 
-# Set by SIGINT/SIGTERM; the take loop stops at its next check. The handler never raises:
-# an exception landing inside BagWriter.write would leave a half-updated writer to finish.
-STOP = threading.Event()
-# The longest the take loop waits before it looks at STOP again [s].
-STOP_CHECK_S = 0.1
-
-
-def _interrupt(_signum, _frame):
-    """Ask the recorder to stop and finish its bag (SIGINT, SIGTERM)."""
-    STOP.set()
-
-
-def main(argv=None):
-    """Entry point of ``tire_shell_record``."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    if argv is None:
-        argv = sys.argv
-    args = build_parser().parse_args(strip_ros_args(argv))
-    if not args.topics and not args.all:
-        print('tire_shell_record: error: name topics to record, or --all', file=sys.stderr)
-        return 2
-    # Python's own signal handling (not rclpy's): SIGINT and SIGTERM set STOP, the take loop
-    # returns, and the finally below finishes the bag; also when they come during start-up.
-    STOP.clear()
-    rclpy.init(args=only_ros_args(argv), signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    code = 0
-    writer = node = recorder = None
-    started = time.monotonic()
+def open_bag(args):
+    """Create the bag ``args`` (the parsed command line) asks for; StartupError if it cannot."""
     try:
-        node = rclpy.create_node(NODE_NAME)
-        try:
-            writer = BagWriter(
-                args.output, compression=args.compression, chunk_size=args.chunk_size,
-                max_chunk_duration_ns=int(args.max_chunk_duration * 1e9),
-                max_bagfile_size=args.max_bag_size,
-                max_bagfile_duration_ns=int(args.max_bag_duration * 1e9),
-                overwrite=args.overwrite)
-        except BagError as exc:
-            print(f'tire_shell_record: error: {exc}', file=sys.stderr)
-            return 2
+        return BagWriter(
+            args.output, compression=args.compression, chunk_size=args.chunk_size,
+            max_chunk_duration_ns=int(args.max_chunk_duration * 1e9),
+            max_bagfile_size=args.max_bag_size,
+            max_bagfile_duration_ns=int(args.max_bag_duration * 1e9),
+            overwrite=args.overwrite)
+    except BagError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def finish_bag(writer):
+    """Finish ``writer``'s bag; return False (after saying why) if that failed."""
+    try:
+        writer.finish()
+    except BagError as exc:
+        print(f'{PROGRAM}: error: {exc}', file=sys.stderr)
+        return False
+    return True
+
+
+def record(args, stop):
+    """
+    Record what ``args`` asks for until ``stop`` (or ``--duration``), finish the bag, report.
+
+    The body ``main`` gives ``runner.run``: rclpy is up, SIGINT and SIGTERM set ``stop``, also
+    during start-up (the bag is then created and finished empty). Returns the exit code: 0, or
+    1 after a write or finish error.
+    """
+    started = time.monotonic()
+    node = rclpy.create_node(NODE_NAME)
+    try:
+        writer = open_bag(args)
         recorder = Recorder(node, writer, args.topics, args.all, args.qos_depth)
-        recorder.discover()
-        if recorder.missing() and not STOP.is_set():
-            print(f"Waiting for topics: {', '.join(recorder.missing())}", flush=True)
-        recorder.spin(node.context, period_s=args.discovery_period, duration_s=args.duration)
+        try:
+            recorder.discover()
+            if recorder.missing() and not stop.is_set():
+                print(f"Waiting for topics: {', '.join(recorder.missing())}", flush=True)
+            recorder.spin(stop, period_s=args.discovery_period, duration_s=args.duration)
+        finally:
+            finished = finish_bag(writer)
     finally:
-        if writer is not None:
-            try:
-                writer.finish()
-            except BagError as exc:
-                print(f'tire_shell_record: error: {exc}', file=sys.stderr)
-                code = 1
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if recorder.error is not None:
-        code = 1
+        node.destroy_node()
     counts = writer.counts()
     elapsed = time.monotonic() - started
     print(f'Recorded {sum(counts.values())} messages on {len(counts)} topics in {elapsed:.1f} s '
@@ -319,7 +270,17 @@ def main(argv=None):
         print(f'  {topic}: {count}', flush=True)
     for topic in recorder.missing():
         print(f'  {topic}: never appeared', flush=True)
-    return code
+    return 0 if finished and recorder.error is None else 1
+
+
+def main(argv=None):
+    """Entry point of ``tire_shell_record``."""
+    own_args, ros_args = split_ros_args(sys.argv if argv is None else argv)
+    args = build_parser().parse_args(own_args)
+    if not args.topics and not args.all:
+        print(f'{PROGRAM}: error: name topics to record, or --all', file=sys.stderr)
+        return 2
+    return run(functools.partial(record, args), ros_args, label=f'{PROGRAM}: error')
 
 
 if __name__ == '__main__':
