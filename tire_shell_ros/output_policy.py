@@ -51,12 +51,13 @@ class Condition:
 
 CONDITIONS = {c.name: c for c in (
     Condition('waiting', WARN, False, 'no message yet on `wheel_speed` / `deflection`'),
-    Condition('not_finite', ERROR, False, 'NaN/Inf wheel speed, deflection or pressure'),
+    Condition('not_finite', ERROR, False, 'NaN/Inf wheel speed or deflection'),
     Condition('negative_deflection', ERROR, False,
               'negative deflection (wheel off the ground or sign reversed)'),
     Condition('stale', ERROR, False, '`wheel_speed`/`deflection` older than `stale_timeout`'),
     Condition('joint_missing', ERROR, False, 'JointState without `wheel_joint`'),
-    Condition('pressure_invalid', ERROR, False, '`inflation_pressure` message <= 0 Pa'),
+    Condition('pressure_invalid', ERROR, False,
+              '`inflation_pressure` message NaN/Inf or <= 0 Pa'),
     Condition('out_of_table', WARN, True,
               'speed, deflection or pressure outside the table'),
     Condition('pressure_stale', WARN, True, '`inflation_pressure` topic gone stale'),
