@@ -40,6 +40,9 @@ MESSAGE_DATA_OPCODE = 0x01  # server -> client binary frame: opcode, u32 subscri
 STARTUP_TIMEOUT_S = 60.0
 RECEIVE_TIMEOUT_S = 30.0
 EXIT_TIMEOUT_S = 20.0
+# How long a published sample may take to come back before the next one is sent (a pace for
+# lost best-effort samples; nothing is concluded from it).
+RESEND_S = 0.5
 
 
 def child_env():
@@ -195,6 +198,12 @@ async def receive_published(ws, node, publishers, channels, samples_per_topic):
     """
     Subscribe to ``channels``, publish until each topic's samples arrived; return them.
 
+    Publishes in step: sample i on every topic, then the next once each topic's sample i came
+    back. The subscriptions are best effort, and the server drops what it gets before the
+    client's subscribe takes effect (it acknowledges none), so a sample that has not come back
+    after RESEND_S is given up and the next one sent: the wait only paces, no test result
+    depends on it.
+
     Returns a dict topic -> list of (log_time_ns, published message, decoded message).
     """
     subscriptions = dict(enumerate(sorted(channels), start=1))  # subscription id -> topic
@@ -204,16 +213,25 @@ async def receive_published(ws, node, publishers, channels, samples_per_topic):
     sent = {topic: {} for topic in channels}
     got = {topic: [] for topic in channels}
     first_publish_ns = time.time_ns()
+    arrived = asyncio.Condition()
 
-    async def publish_forever():
+    def came_back(i):
+        return all(any(key(decoded) == i for _t, _p, decoded in got[topic])
+                   for topic, (_type, _factory, key) in PUBLISHED.items() if topic in got)
+
+    async def publish_in_step():
         i = 0
         while True:
             for topic, publisher in publishers.items():
                 message = PUBLISHED[topic][1](i)
                 sent[topic][i] = message
                 publisher.publish(message)
+            async with arrived:
+                try:
+                    await asyncio.wait_for(arrived.wait_for(lambda: came_back(i)), RESEND_S)
+                except asyncio.TimeoutError:
+                    pass  # lost (see above): the next sample goes out
             i += 1
-            await asyncio.sleep(0.05)
 
     async def receive_until_done():
         while any(len(v) < samples_per_topic for v in got.values()):
@@ -225,8 +243,10 @@ async def receive_published(ws, node, publishers, channels, samples_per_topic):
             msg_type, _factory, key = PUBLISHED[topic]
             decoded = deserialize_message(payload, msg_type)
             got[topic].append((log_time_ns, sent[topic][key(decoded)], decoded))
+            async with arrived:
+                arrived.notify_all()
 
-    publisher_task = asyncio.create_task(publish_forever())
+    publisher_task = asyncio.create_task(publish_in_step())
     try:
         await asyncio.wait_for(receive_until_done(), RECEIVE_TIMEOUT_S)
     except asyncio.TimeoutError:

@@ -23,6 +23,7 @@ from test_monitor import (
     parse_message_data,
     read_json,
     RECEIVE_TIMEOUT_S,
+    RESEND_S,
     STARTUP_TIMEOUT_S,
     SUBPROTOCOL,
 )
@@ -83,21 +84,28 @@ def test_monitor_forwards_exactly_what_the_node_published(wheel):
                 step = 0
                 while any(len(v) < SAMPLES_PER_TOPIC for v in received.values()):
                     # A new operating point each round, so matching values are not a fluke.
+                    # Deflection and speed are two topics, not ordered against each other: a
+                    # round's output may use the last round's deflection, never an old speed.
                     step += 1
+                    before = {topic: len(collected[topic]) for topic in OUTPUTS}
+                    forwarded = {topic: len(got) for topic, got in received.items()}
                     deflection.publish(Float64(data=0.015 + 0.0005 * step))
-                    peer.spin_for(0.02)
                     speed.publish(Float64(data=20.0 + step))
-                    peer.spin_for(0.05)
+                    # The round's outputs, over DDS and through the monitor. RESEND_S only
+                    # paces: a best-effort sample lost on the way is made up by the next round,
+                    # and the checks below judge what arrived, not when.
+                    peer.spin_until(lambda: all(len(collected[topic]) > before[topic]
+                                                for topic in OUTPUTS), RESEND_S)
                     try:
-                        while True:
-                            frame = await asyncio.wait_for(ws.recv(), 0.05)
+                        while any(len(received[topic]) <= forwarded[topic] for topic in OUTPUTS):
+                            frame = await asyncio.wait_for(ws.recv(), RESEND_S)
                             if isinstance(frame, bytes):
                                 sub_id, _log_time_ns, payload = parse_message_data(frame)
                                 topic = by_id[sub_id]
                                 received[topic].append(
                                     deserialize_message(payload, OUTPUTS[topic]))
                     except asyncio.TimeoutError:
-                        pass  # nothing more queued this round
+                        pass  # a sample was lost: the next round sends another
                 return channels, received
 
         channels, received = asyncio.run(asyncio.wait_for(session(), RECEIVE_TIMEOUT_S))

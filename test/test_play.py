@@ -37,6 +37,7 @@ class Listener:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received = {}
+        self._arrived = threading.Condition()
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -46,18 +47,22 @@ class Listener:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(
-            msg_class, topic, lambda msg: self.received[topic].append((time.monotonic(), msg)),
-            qos)
+            msg_class, topic, lambda msg: self._on_message(topic, msg), qos)
+
+    def _on_message(self, topic, msg):
+        with self._arrived:
+            self.received[topic].append((time.monotonic(), msg))
+            self._arrived.notify_all()
 
     def _spin(self):
         while not self._stop:
             self.executor.spin_once(timeout_sec=0.05)
 
     def wait_for(self, topic, count, timeout_s=10.0):
-        deadline = time.monotonic() + timeout_s
-        while len(self.received[topic]) < count and time.monotonic() < deadline:
-            time.sleep(0.05)
-        return len(self.received[topic])
+        """Return the number of messages on ``topic`` once ``count`` arrived (or the timeout)."""
+        with self._arrived:
+            self._arrived.wait_for(lambda: len(self.received[topic]) >= count, timeout_s)
+            return len(self.received[topic])
 
     def close(self):
         self._stop = True
@@ -125,7 +130,9 @@ def test_play_topics_remap_and_start_offset(listener, small_bag, venv_bin, ros_e
     assert 'Skipping /play/none: not in the bag' in result.stderr
     assert listener.wait_for('/play/renamed', 100) == 100
     assert [m.data for _t, m in listener.received['/play/renamed']] == list(range(100, 200))
-    time.sleep(0.3)
+    # /play/b got no publisher at all (the player reports every topic it published), so no
+    # wait can show more than this: nothing arrived, nothing was sent.
+    assert result.stdout.splitlines()[-2:] == ['Published 100 messages', '  /play/a: 100']
     assert listener.received['/play/b'] == []
 
 

@@ -23,20 +23,25 @@ from tire_shell_ros.bag.repair import repair_bag
 pytest.importorskip('rclpy')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
+# Transient local: the recorder's subscription may match this publisher a little after this
+# side sees it matched (discovery is asymmetric); it then still gets every message from the
+# history (depth 1000) instead of losing the first ones. The recorder asks for transient local
+# because every publisher offers it. 'done' comes once the recorder acknowledged everything.
 PUBLISHER = textwrap.dedent("""
     import sys, time
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
     topic, rate, count = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
     rclpy.init()
     node = rclpy.create_node('record_test_publisher')
     pub = node.create_publisher(Float64, topic, QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     deadline = time.monotonic() + 20
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.02)
-    time.sleep(0.3)
     start = time.monotonic()
     for i in range(count):
         pub.publish(Float64(data=float(i)))
@@ -45,8 +50,8 @@ PUBLISHER = textwrap.dedent("""
         delay = start + (i + 1) / rate - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-    print('done', flush=True)
-    time.sleep(1.0)
+    if pub.wait_for_all_acked(Duration(seconds=30)):
+        print('done', flush=True)
 """)
 
 
@@ -93,6 +98,7 @@ def test_record_named_topics_and_finish_on_signal(tmp_path, venv_bin, ros_env, s
         qos = reader.connections[0].ext.offered_qos_profiles
     assert values == [float(i) for i in range(600)]
     assert qos and qos[0].reliability.name == 'RELIABLE'
+    assert qos[0].durability.name == 'TRANSIENT_LOCAL'
     with open(bag / 'rec_0.mcap', 'rb') as stream:
         count = sum(1 for _ in make_reader(stream, validate_crcs=True).iter_messages())
     assert count == 600

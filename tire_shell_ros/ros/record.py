@@ -146,34 +146,37 @@ class Recorder:
 
     def spin(self, stop, *, period_s, duration_s=0.0):
         """
-        Wait for messages and drain every ready subscription, until ``stop`` is set.
+        Wait for messages and take every ready subscription's, until ``stop`` is set.
 
         A plain loop over an rcl wait set instead of an rclpy executor: each wake-up takes
         every queued message of every ready subscription (``take_message`` in a loop), so the
         per-message cost is one take and one :meth:`BagWriter.write`, which is what lets one
         Python process keep up with tens of thousands of messages per second. ``stop``
         (``runner.StopRequest``) is looked at between two takes, never inside a write, and its
-        guard condition in the wait set ends a wait at once. Every ``period_s`` [s] the graph
-        is looked at for new topics and a chunk older than the bag's limit is closed; after
-        ``duration_s`` [s] (0: never) the loop ends by itself.
+        guard condition in the wait set ends a wait at once; what the subscriptions hold when
+        it comes is still taken (at most a queue depth each), so a stop loses no message that
+        arrived before it. Every ``period_s`` [s] the graph is looked at for new topics and a
+        chunk older than the bag's limit is closed; after ``duration_s`` [s] (0: never) the
+        loop ends by itself.
         """
         guard = self.node.create_guard_condition(_unused_callback)
         stop.add_waker(guard.trigger)
         try:
-            self._take_until(stop, guard, period_s, duration_s)
+            if self._take_until(stop, guard, period_s, duration_s) and self.node.context.ok():
+                for topic, sub in list(self.subscriptions.items()):
+                    with sub.handle:
+                        if not self._take(topic, sub, self.depth):
+                            break
         finally:
             stop.remove_waker(guard.trigger)
             self.node.destroy_guard_condition(guard)
 
     def _take_until(self, stop, guard, period_s, duration_s):
+        """Take messages until ``stop`` or ``duration_s``; False after a write error."""
         context = self.node.context
         started = time.monotonic()
         next_house_keeping = started
         timeout_ns = int(period_s * 1e9)
-        write = self.writer.write
-        now_ns = time.time_ns
-        use_sim_time = self.use_sim_time
-        clock = self.clock
         while context.ok() and not stop.is_set():
             now = time.monotonic()
             if now >= next_house_keeping:
@@ -181,7 +184,7 @@ class Recorder:
                 self.writer.flush_if_due()
                 next_house_keeping = now + period_s
                 if duration_s and now - started >= duration_s:
-                    return
+                    return True
             subs = list(self.subscriptions.items())
             with contextlib.ExitStack() as stack:
                 for _topic, sub in subs:
@@ -196,25 +199,37 @@ class Recorder:
                 wait_set.wait(timeout_ns)
                 ready = wait_set.get_ready_entities('subscription')
                 for topic, sub in subs:
-                    if sub.handle.pointer not in ready:
-                        continue
-                    take = sub.handle.take_message
-                    msg_type = sub.msg_type
-                    for _ in range(100_000):
-                        if stop.is_set():
-                            return
-                        got = take(msg_type, True)
-                        if got is None:
-                            break
-                        data, info = got
-                        log_time = clock.now().nanoseconds if use_sim_time else now_ns()
-                        try:
-                            write(topic, data, log_time,
-                                  info.get('source_timestamp') or log_time)
-                        except BagError as exc:
-                            self.error = exc
-                            print(f'{PROGRAM}: error: {exc}', file=sys.stderr, flush=True)
-                            return
+                    if sub.handle.pointer in ready and not self._take(topic, sub, 100_000, stop):
+                        return self.error is None
+        return True
+
+    def _take(self, topic, sub, limit, stop=None):
+        """
+        Take and write up to ``limit`` queued messages of ``sub`` (the caller holds its handle).
+
+        Returns False when ``stop`` is set (looked at before each take) or after a write error
+        (``self.error``), True when the queue is empty or ``limit`` is reached.
+        """
+        take = sub.handle.take_message
+        msg_type = sub.msg_type
+        write = self.writer.write
+        clock = self.clock if self.use_sim_time else None
+        now_ns = time.time_ns
+        for _ in range(limit):
+            if stop is not None and stop.is_set():
+                return False
+            got = take(msg_type, True)
+            if got is None:
+                return True
+            data, info = got
+            log_time = clock.now().nanoseconds if clock is not None else now_ns()
+            try:
+                write(topic, data, log_time, info.get('source_timestamp') or log_time)
+            except BagError as exc:
+                self.error = exc
+                print(f'{PROGRAM}: error: {exc}', file=sys.stderr, flush=True)
+                return False
+        return True
 
 
 def open_bag(args):
