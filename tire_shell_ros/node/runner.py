@@ -47,9 +47,10 @@ class StopRequest:
     Whether the process was asked to stop, and ways to notice it without polling.
 
     ``set()`` (from any thread, or the signal watcher of ``stop_on_signals``) completes
-    ``future``, wakes whatever waits in ``wait`` and calls each function given to
-    ``add_waker`` (an executor's ``wake``, a wait set's guard condition). ``is_set()`` is true
-    from the moment a signal's Python handler has run, before the watcher thread gets to it.
+    ``future`` (what the events executor spins until), wakes whatever waits in ``wait`` and
+    calls each function given to ``add_waker`` (the trigger of a guard condition that the
+    single-threaded executor, or record's wait set, waits on). ``is_set()`` is true from the
+    moment a signal's Python handler has run, before the watcher thread gets to it.
     """
 
     def __init__(self):
@@ -103,12 +104,12 @@ def stop_on_signals(stop):
     Make SIGINT and SIGTERM set ``stop`` while the block runs; restore the handlers after.
 
     CPython runs a signal's Python handler in the main thread between two bytecodes: inside a
-    callback, or inside ``BagWriter.write``. The handler here only notes the signal; the signal
-    itself is also written (by the C-level handler, ``signal.set_wakeup_fd``) into a pipe that a
-    watcher thread reads, and that thread calls ``stop.set()``: it completes a future, which may
-    take a lock the main thread holds at that moment (a handler that did so could deadlock), and
-    wakes an executor blocked in C, where no Python handler can run. Must be entered in the main
-    thread.
+    callback, or inside ``BagWriter.write``. The handler here only notes the signal. The C-level
+    handler also writes the signal's number into a pipe (``signal.set_wakeup_fd``) that a
+    watcher thread reads, and that thread calls ``stop.set()``. Completing the future takes the
+    future's lock, which the main thread may hold just when a handler runs (a handler that
+    completed it could deadlock); and the thread wakes an executor blocked in C, where no
+    Python handler runs until it returns. Must be entered in the main thread.
     """
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
