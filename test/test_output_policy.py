@@ -22,23 +22,31 @@ floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
 ages = st.sampled_from([0.0, 0.1, 0.49, 0.51, 3.0])
 pressures = st.one_of(st.none(), st.tuples(st.one_of(st.floats(width=64),
                                                      st.floats(50_000.0, 400_000.0)), ages))
+# omega, deflection (value, age) or none yet, pressure likewise, joint found, solved, flags,
+# and whether the speed message / the deflection / the pressure in effect was malformed.
 points = st.tuples(floats, st.one_of(st.none(), st.tuples(floats, ages)), pressures,
-                   st.booleans(), st.booleans(), st.integers(0, 2047))
+                   st.booleans(), st.booleans(), st.integers(0, 2047),
+                   st.booleans(), st.booleans(), st.booleans())
 
 
-def _scalar_level(omega, deflection, pressure, has_joint, solved, flags):
+def _scalar_level(omega, deflection, pressure, has_joint, solved, flags, s_bad, h_bad, p_bad):
     """Return what the node's evaluation (TireShellNode.evaluate) gives, by the scalar checks."""
     conditions = []
-    if not has_joint:
+    if s_bad:
+        conditions.append('malformed_input')
+    elif not has_joint:
         conditions.append('joint_missing')
     else:
         problem = policy.check_input('wheel_speed', omega, 0.0, STALE_S, '/s')
         conditions += [problem[0]] if problem else []
     value, age = deflection if deflection is not None else (None, 0.0)
-    problem = policy.check_input('deflection', value, age, STALE_S, '/d')
+    problem = policy.check_input('deflection', value, age, STALE_S, '/d',
+                                 malformed='bad' if h_bad and deflection is not None else None)
     conditions += [problem[0]] if problem else []
     p_value, p_age = pressure if pressure is not None else (None, 0.0)
-    p0, condition, _text, extra = policy.check_pressure(p_value, p_age, STALE_S, '/p', 1.0e5)
+    p0, condition, _text, extra = policy.check_pressure(
+        p_value, p_age, STALE_S, '/p', 1.0e5,
+        malformed='bad' if p_bad and pressure is not None else None)
     conditions += [condition] if condition else []
     estimate = not any(not policy.CONDITIONS[c].published for c in conditions)
     if estimate and not solved:
@@ -63,12 +71,15 @@ def test_scalar_and_vectorized_checks_agree(batch):
     has_p = np.array([b[2] is not None for b in batch])
     p = np.array([b[2][0] if b[2] is not None else 1.0e5 for b in batch])
     p_stale = has_p & np.array([b[2] is not None and b[2][1] > STALE_S for b in batch])
-    has_joint = np.array([b[3] for b in batch])
+    has_joint = np.array([b[3] and not b[6] for b in batch])   # a malformed message: no joint
+    s_bad, h_bad, p_bad = (np.array([b[k] for b in batch]) for k in (6, 7, 8))
     solved = np.array([b[4] for b in batch])
     flags = np.array([b[5] for b in batch], dtype=np.int64) | np.where(
         p_stale, int(Flag.STALE_INPUT), 0)
-    conditions = policy.series_conditions(omega, h, has_h, h_stale, has_p & ~p_stale, p_stale,
-                                          p, solved, flags, has_joint=has_joint)
+    conditions = policy.series_conditions(
+        np.where(s_bad, np.nan, omega), h, has_h, h_stale, has_p & ~p_stale, p_stale, p, solved,
+        flags, has_joint=has_joint, speed_malformed=s_bad, deflection_malformed=h_bad & has_h,
+        pressure_malformed=p_bad & has_p)
     levels = policy.levels(conditions)
     published = policy.published_mask(conditions)
     for i, point in enumerate(batch):

@@ -56,6 +56,8 @@ CONDITIONS = {c.name: c for c in (
               'negative deflection (wheel off the ground or sign reversed)'),
     Condition('stale', ERROR, False, '`wheel_speed`/`deflection` older than `stale_timeout`'),
     Condition('joint_missing', ERROR, False, 'JointState without `wheel_joint`'),
+    Condition('malformed_input', ERROR, False,
+              'malformed message (truncated, wrong CDR header, lengths past its end)'),
     Condition('pressure_invalid', ERROR, False,
               '`inflation_pressure` message NaN/Inf or <= 0 Pa'),
     Condition('out_of_table', WARN, True,
@@ -151,6 +153,12 @@ def pressure_stale_text(topic: str, fallback_Pa: float) -> str:
             f"{fallback_Pa:g} Pa (parameter, or the tire file's), outputs flagged stale_input")
 
 
+def malformed_text(kind: str, topic: str, detail: str) -> str:
+    """Text of condition ``malformed_input``: a ``kind`` message on ``topic`` that is not one."""
+    return (f'malformed {kind} on {topic}: {detail}; no output until a well-formed message '
+            'arrives (the sender is at fault)')
+
+
 def joint_missing_text(joint: str, topic: str, names: Sequence[str]) -> str:
     """Text of condition ``joint_missing``: ``names`` are the joints the message has."""
     return (f'joint {joint!r} has no velocity in {topic} (joints: '
@@ -185,7 +193,8 @@ def model_flags_text(flags: int) -> str:
 
 # ------------------------------------------------------------------- scalar checks (node)
 def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s: float,
-                topic: str, kind: str = 'std_msgs/Float64') -> Optional[tuple[str, str]]:
+                topic: str, kind: str = 'std_msgs/Float64',
+                malformed: Optional[str] = None) -> Optional[tuple[str, str]]:
     """
     Return ``(condition, text)`` for a wheel speed or deflection that gives no output, or None.
 
@@ -199,10 +208,16 @@ def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s
         Its age on the node clock and the ``stale_timeout`` parameter [s].
     topic, kind : str
         The resolved topic and its ROS type, for the texts.
+    malformed : str, optional
+        The ``malformed_input`` text when the latest message could not be read (``value`` is
+        then the last good one, not used).
 
     """
-    if value is None:
+    if value is None and malformed is None:
         return 'waiting', waiting_text(topic, kind)
+    if malformed is not None:
+        return 'malformed_input', malformed
+    assert value is not None
     if not math.isfinite(value):
         return 'not_finite', not_finite_text(topic, value)
     if age_s > stale_timeout_s:
@@ -213,18 +228,23 @@ def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s
 
 
 def check_pressure(value: Optional[float], age_s: float, stale_timeout_s: float, topic: str,
-                   fallback_Pa: float) -> tuple[Optional[float], Optional[str], str, int]:
+                   fallback_Pa: float, malformed: Optional[str] = None,
+                   ) -> tuple[Optional[float], Optional[str], str, int]:
     """
     Return ``(pressure [Pa] or None, condition or None, text, extra flags)``.
 
     No message yet: the fallback, no condition. A stale message: the fallback, flagged
-    STALE_INPUT (WARN). A fresh message that is not finite and > 0: no output (ERROR).
+    STALE_INPUT (WARN). A fresh message that is not finite and > 0, or (``malformed``, its
+    text) could not be read: no output (ERROR).
     """
-    if value is None:
+    if value is None and malformed is None:
         return fallback_Pa, None, '', 0
     if age_s > stale_timeout_s:
         return (fallback_Pa, 'pressure_stale', pressure_stale_text(topic, fallback_Pa),
                 int(Flag.STALE_INPUT))
+    if malformed is not None:
+        return None, 'malformed_input', malformed, 0
+    assert value is not None
     if not (math.isfinite(value) and value > 0.0):
         return None, 'pressure_invalid', pressure_invalid_text(topic, value), 0
     return value, None, '', 0
@@ -235,7 +255,11 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
                       deflection_stale: np.ndarray, pressure_fresh: np.ndarray,
                       pressure_stale: np.ndarray, pressure_topic_Pa: np.ndarray,
                       solved: np.ndarray, flags: np.ndarray,
-                      has_joint: Optional[np.ndarray] = None) -> dict[str, np.ndarray]:
+                      has_joint: Optional[np.ndarray] = None,
+                      speed_malformed: Optional[np.ndarray] = None,
+                      deflection_malformed: Optional[np.ndarray] = None,
+                      pressure_malformed: Optional[np.ndarray] = None,
+                      ) -> dict[str, np.ndarray]:
     """
     Check every wheel-speed message of a recorded wheel at once, as the node checks one.
 
@@ -255,6 +279,9 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
         The lookup's flags, STALE_INPUT already added where the pressure is stale.
     has_joint : bool array, optional
         The JointState had a velocity for the wheel joint (all True for Float64 speeds).
+    speed_malformed, deflection_malformed, pressure_malformed : bool arrays, optional
+        The wheel-speed message, or the deflection / pressure message in effect, could not be
+        read (its value is then any, e.g. NaN). Default: none.
 
     Returns
     -------
@@ -265,19 +292,29 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
         pass).
 
     """
-    has_joint = np.ones(omega.shape, dtype=bool) if has_joint is None else has_joint
+    none = np.zeros(omega.shape, dtype=bool)
+    s_bad = none if speed_malformed is None else speed_malformed
+    h_bad = none if deflection_malformed is None else deflection_malformed
+    p_bad = none if pressure_malformed is None else pressure_malformed
+    has_joint = ~none if has_joint is None else has_joint | s_bad
     finite_h = np.isfinite(deflection)
     waiting = ~has_deflection
-    h_not_finite = has_deflection & ~finite_h
-    stale = has_deflection & finite_h & deflection_stale
-    negative = has_deflection & finite_h & ~deflection_stale & (deflection < 0.0)
-    speed_not_finite = has_joint & ~np.isfinite(omega)
-    p_not_valid = pressure_fresh & ~(np.isfinite(pressure_topic_Pa) & (pressure_topic_Pa > 0.0))
+    h_malformed = has_deflection & h_bad
+    h_read = has_deflection & ~h_bad
+    h_not_finite = h_read & ~finite_h
+    stale = h_read & finite_h & deflection_stale
+    negative = h_read & finite_h & ~deflection_stale & (deflection < 0.0)
+    speed_not_finite = has_joint & ~s_bad & ~np.isfinite(omega)
+    p_malformed = pressure_fresh & p_bad
+    p_not_valid = pressure_fresh & ~p_bad & ~(np.isfinite(pressure_topic_Pa)
+                                              & (pressure_topic_Pa > 0.0))
+    malformed = s_bad | h_malformed | p_malformed
     inputs_ok = has_joint & ~speed_not_finite & ~waiting & ~h_not_finite & ~stale & ~negative \
-        & ~p_not_valid
+        & ~p_not_valid & ~malformed
     estimate = inputs_ok & solved
     return {
         'joint_missing': ~has_joint,
+        'malformed_input': malformed,
         'waiting': waiting,
         'not_finite': speed_not_finite | h_not_finite,
         'stale': stale,

@@ -3,13 +3,14 @@ CDR of the input messages the tire tools read: std_msgs/Float64 and sensor_msgs/
 
 One module for the live node and for bags, two paths side by side:
 
-- fast, one message (:func:`read_float64`, :func:`read_joint_velocity`): what the node calls
-  per received message. rclpy turns a message into a Python object field by field, which costs
-  more than everything else the node does per message (about 40 µs for a JointState and a
-  Float64, against about 3 µs to read the two values out of the bytes). These readers take only
-  little-endian plain CDR and return None for anything else (big endian, a JointState without
-  the joint, a malformed message), and the node then deserializes with rclpy, so its behaviour
-  and error messages are those of the message objects.
+- fast, one message (:func:`read_float64`, :func:`read_joint_velocity`, and
+  ``cdr_scan.scan_joint_state``, the compiled scan behind the latter): what the node calls
+  per received message. rclpy turns a message into a Python object field by field, which
+  costs more than everything else the node does per message (about 40 µs for a JointState and
+  a Float64, against about 3 µs to read the two values out of the bytes). These readers take
+  only little-endian plain CDR; the scan also tells a well-formed message without the joint
+  from a malformed one (and where it breaks), and the node deserializes with rclpy only what
+  is in another encoding (big endian).
 - validating, many messages (:func:`decode_float64`, :func:`decode_joint_velocity`): what
   offline processing calls on a bag's topic. Either endianness; a malformed message raises
   :class:`~tire_shell_ros.bag.errors.BagFormatError` naming the message.
@@ -26,13 +27,12 @@ import struct
 
 import numpy as np
 
+from tire_shell_ros.bag import cdr_scan
 from tire_shell_ros.bag.errors import BagFormatError
 
 CDR_LE = b'\x00\x01\x00\x00'
 CDR_BE = b'\x00\x00\x00\x00'
 _FLOAT64_DTYPE = np.dtype([('header', 'V4'), ('data', '<f8')])
-_U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
 _F64 = struct.Struct('<d')
 
 
@@ -87,45 +87,8 @@ def read_joint_velocity(data, joint):
         or no velocity for it.
 
     """
-    size = len(data)
-    if size < 28 or data[0] != 0 or data[1] != 1:
-        return None
-    unpack = _U32.unpack_from
-    try:
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        pos = 16 + unpack(data, 12)[0]                  # frame_id: length, bytes
-        pos += -pos % 4
-        count = unpack(data, pos)[0]
-        pos += 4
-        if count > size:
-            return None
-        index = -1
-        wanted = len(joint) + 1
-        for i in range(count):
-            pos += -pos % 4
-            length = unpack(data, pos)[0]
-            pos += 4
-            if index < 0 and length == wanted and data[pos:pos + length - 1] == joint:
-                index = i
-            pos += length
-        starts = []
-        for _field in range(3):                          # position, velocity, effort
-            pos += -pos % 4
-            n = unpack(data, pos)[0]
-            pos += 4
-            if n:
-                pos += -(pos - 4) % 8
-            starts.append((pos, n))
-            pos += 8 * n
-    except struct.error:
-        return None
-    # The whole message read, up to at most the 3 bytes of final padding.
-    if not 0 <= size - pos < 4 or index < 0:
-        return None
-    start, n = starts[1]
-    if index >= n:
-        return None
-    return sec, nanosec, _F64.unpack_from(data, start + 8 * index)[0]
+    status, sec, nanosec, velocity, _at = cdr_scan.scan_joint_state(data, joint)
+    return (sec, nanosec, velocity) if status == cdr_scan.FOUND else None
 
 
 # -- validating path: many messages, either endianness, errors name the message -------------------

@@ -29,9 +29,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from tire_shell_ros import output_policy as policy
-from tire_shell_ros.bag import cdr
+from tire_shell_ros.bag import cdr_scan
 from tire_shell_ros.model.flags import Flag, flag_names
-from tire_shell_ros.node import diagnostics, parameters
+from tire_shell_ros.node import diagnostics, inputs, parameters
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
 from tire_shell_ros.node.recorder import Recorder, ros_type_name, unique_bag_path
 from tire_shell_ros.node.runner import run_nodes, StartupError
@@ -58,27 +58,6 @@ def guarded(role):
                 return None
         return callback
     return wrap
-
-
-class _Input:
-    """The latest value of one input: value, receipt time on the node clock, (sec, nanosec)."""
-
-    __slots__ = ('value', 'received_ns', 'stamp', 'count')
-
-    def __init__(self):
-        self.value = None
-        self.received_ns = None
-        self.stamp = None
-        self.count = 0
-
-    def update(self, value, received_ns, stamp=None):
-        self.value = value
-        self.received_ns = received_ns
-        self.stamp = stamp
-        self.count += 1
-
-    def age_s(self, now_ns):
-        return (now_ns - self.received_ns) * 1e-9
 
 
 class TireShellNode(Node):
@@ -131,8 +110,7 @@ class TireShellNode(Node):
             raise StartupError(str(exc)) from None
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
-        self.inputs = {'wheel_speed': _Input(), 'deflection': _Input(),
-                       'inflation_pressure': _Input()}
+        self.inputs = {name: inputs.InputSlot() for name in inputs.INPUT_NAMES}
         self.published = 0
         self.rejected = 0
         self.last_result = None
@@ -314,9 +292,10 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
-        value = cdr.read_float64(data)
+        value = inputs.read_float64(data)
         if value is None:
-            value = deserialize_message(data, Float64).data
+            self._take_malformed('wheel_speed', 'Float64', now_ns, inputs.float64_problem(data))
+            return
         self._take_speed(value, now_ns, None)
 
     @guarded('joint_state')
@@ -325,33 +304,51 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['wheel_speed'], _JOINT_STATE_TYPE, data, now_ns)
-        found = cdr.read_joint_velocity(data, self._joint_key)
-        if found is None:
-            # Big endian, or no velocity for the joint: the object path says what is wrong.
-            self._take_joint_state(deserialize_message(data, JointState), now_ns)
-            return
-        sec, nanosec, velocity = found
-        self._take_speed(velocity, now_ns, (sec, nanosec) if sec or nanosec else None)
+        status, sec, nanosec, velocity, at = cdr_scan.scan_joint_state(data, self._joint_key)
+        if status == cdr_scan.FOUND:
+            self._take_speed(velocity, now_ns, (sec, nanosec) if sec or nanosec else None)
+        elif status == cdr_scan.ABSENT:
+            self._joint_missing(now_ns, cdr_scan.first_names(data))
+        elif status == cdr_scan.MALFORMED:
+            self._take_malformed('wheel_speed', 'JointState', now_ns,
+                                 f'{len(data)} bytes, a length at byte {at} runs past the end')
+        else:
+            # Another encoding (big endian): the message object is the validating path.
+            try:
+                msg = deserialize_message(data, JointState)
+            except Exception:  # rclpy raises RMWError and others: the sender's message is bad
+                self._take_malformed('wheel_speed', 'JointState', now_ns,
+                                     inputs.encoding_problem(data))
+                return
+            self._take_joint_state(msg, now_ns)
 
     def _take_joint_state(self, msg, now_ns):
-        joint = self._config.wheel_joint
+        """Take a JointState message object (the validating path)."""
         try:
-            index = msg.name.index(joint)
+            index = msg.name.index(self._config.wheel_joint)
             velocity = msg.velocity[index]
         except (ValueError, IndexError):
-            if self._config.publish_mode == 'on_input':
-                # Evaluated like any input, so the other inputs' conditions are current too.
-                self._evaluate_and_publish(now_ns, None, speed_problem=(
-                    'joint_missing', policy.joint_missing_text(
-                        joint, self.topics['wheel_speed'], list(msg.name))))
-            else:
-                self.health.set('wheel_speed', policy.level_of('joint_missing'),
-                                policy.joint_missing_text(joint, self.topics['wheel_speed'],
-                                                          list(msg.name)))
+            self._joint_missing(now_ns, msg.name[:8])
             return
         stamp = msg.header.stamp
         self._take_speed(velocity, now_ns, (stamp.sec, stamp.nanosec)
                          if stamp.sec or stamp.nanosec else None)
+
+    def _joint_missing(self, now_ns, names):
+        problem = ('joint_missing', policy.joint_missing_text(
+            self._config.wheel_joint, self.topics['wheel_speed'], list(names)))
+        if self._config.publish_mode == 'on_input':
+            # Evaluated like any input, so the other inputs' conditions are current too.
+            self._evaluate_and_publish(now_ns, None, speed_problem=problem)
+        else:
+            self._set_condition('wheel_speed', problem)
+
+    def _take_malformed(self, name, kind, now_ns, detail):
+        """Take a message that could not be read: its input gives no output until a good one."""
+        self.inputs[name].mark_malformed(
+            policy.malformed_text(kind, self.topics[name], detail), now_ns)
+        if name == 'wheel_speed' and self._config.publish_mode == 'on_input':
+            self._evaluate_and_publish(now_ns, None)
 
     def _take_speed(self, value, now_ns, stamp):
         self.inputs['wheel_speed'].update(float(value), now_ns, stamp)
@@ -364,9 +361,10 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
-        value = cdr.read_float64(data)
+        value = inputs.read_float64(data)
         if value is None:
-            value = deserialize_message(data, Float64).data
+            self._take_malformed('deflection', 'Float64', now_ns, inputs.float64_problem(data))
+            return
         self.inputs['deflection'].update(value, now_ns)
 
     @guarded('inflation_pressure')
@@ -375,9 +373,11 @@ class TireShellNode(Node):
         now_ns = self._now_ns()
         if self.recorder is not None:
             self._record_cdr(self.topics['inflation_pressure'], _FLOAT64_TYPE, data, now_ns)
-        value = cdr.read_float64(data)
+        value = inputs.read_float64(data)
         if value is None:
-            value = deserialize_message(data, Float64).data
+            self._take_malformed('inflation_pressure', 'Float64', now_ns,
+                                 inputs.float64_problem(data))
+            return
         self.inputs['inflation_pressure'].update(value, now_ns)
 
     @guarded('publish_timer')
@@ -399,9 +399,9 @@ class TireShellNode(Node):
     def _input_problem(self, name, now_ns):
         """Return ``(condition, text)`` for input ``name`` if it gives no output, else None."""
         entry = self.inputs[name]
-        age_s = 0.0 if entry.value is None else (now_ns - entry.received_ns) * 1e-9
+        age_s = 0.0 if entry.received_ns is None else (now_ns - entry.received_ns) * 1e-9
         return policy.check_input(name, entry.value, age_s, self._config.stale_timeout,
-                                  self.topics[name], self._input_kind(name))
+                                  self.topics[name], self._input_kind(name), entry.malformed)
 
     def _check_input(self, name, now_ns):
         """Return the input's value, or None after setting its ERROR/WARN condition."""
@@ -412,10 +412,10 @@ class TireShellNode(Node):
     def _pressure(self, now_ns):
         """Return (pressure [Pa] or None, extra flags): the topic's while fresh, else fallback."""
         entry = self.inputs['inflation_pressure']
-        age_s = 0.0 if entry.value is None else (now_ns - entry.received_ns) * 1e-9
+        age_s = 0.0 if entry.received_ns is None else (now_ns - entry.received_ns) * 1e-9
         pressure, condition, text, extra = policy.check_pressure(
             entry.value, age_s, self._config.stale_timeout, self.topics['inflation_pressure'],
-            self.tables.fallback_pressure_Pa)
+            self.tables.fallback_pressure_Pa, entry.malformed)
         self._set_condition('inflation_pressure', None if condition is None else (condition,
                                                                                   text))
         return pressure, extra
@@ -518,7 +518,8 @@ class TireShellNode(Node):
                   ('wheel_speed_source', config.wheel_speed_source)]
         for name, entry in self.inputs.items():
             values.append((f'{name}_received', entry.count))
-        values += [('outputs_published', self.published), ('inputs_without_output', self.rejected)]
+        values += [('outputs_published', self.published), ('inputs_without_output', self.rejected),
+                   ('malformed_messages', sum(e.malformed_count for e in self.inputs.values()))]
         result = self.last_result
         if result is not None:
             values += [('omega_rad_s', f'{float(result["omega_rad_s"]):.6g}'),

@@ -1,0 +1,74 @@
+"""
+The node's inputs as they arrive: the latest message of each, and reading a Float64 from CDR.
+
+Node layer, no node: ``TireShellNode`` keeps one ``InputSlot`` per input topic and asks
+``output_policy`` what the slot's content means. A message that cannot be read is the
+sender's fault: the slot then holds the ``malformed_input`` text until the next good message.
+"""
+
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64
+
+from tire_shell_ros.bag import cdr
+from tire_shell_ros.quoting import quote
+
+INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
+
+
+class InputSlot:
+    """
+    The latest message of one input: value, receipt time on the node clock, (sec, nanosec).
+
+    ``malformed`` is the ``malformed_input`` text while the latest message could not be read
+    (the value is then the last good one, unused); the next good message clears it.
+    """
+
+    __slots__ = ('value', 'received_ns', 'stamp', 'count', 'malformed', 'malformed_count')
+
+    def __init__(self):
+        self.value = None
+        self.received_ns = None
+        self.stamp = None
+        self.count = 0
+        self.malformed = None
+        self.malformed_count = 0
+
+    def update(self, value, received_ns, stamp=None):
+        self.value = value
+        self.received_ns = received_ns
+        self.stamp = stamp
+        self.count += 1
+        self.malformed = None
+
+    def mark_malformed(self, text, received_ns):
+        self.malformed = text
+        self.received_ns = received_ns
+        self.stamp = None
+        self.count += 1
+        self.malformed_count += 1
+
+    def age_s(self, now_ns):
+        return (now_ns - self.received_ns) * 1e-9
+
+
+def read_float64(data):
+    """Return a std_msgs/Float64's value from its CDR bytes, or None if it cannot be read."""
+    value = cdr.read_float64(data)
+    if value is None:
+        try:
+            value = deserialize_message(data, Float64).data
+        except Exception:  # rclpy raises RMWError and others: the sender's message is bad
+            return None
+    return value
+
+
+def float64_problem(data):
+    """Say why ``data`` is not a std_msgs/Float64 (for the malformed_input text)."""
+    if len(data) < 12:
+        return f'{len(data)} bytes, a Float64 needs 12'
+    return encoding_problem(data)
+
+
+def encoding_problem(data):
+    """Say what is wrong with a message's CDR encapsulation header."""
+    return f'not plain CDR (encapsulation header {quote(bytes(data[:4]))})'
