@@ -30,3 +30,22 @@ def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
         return f'<{type(value).__name__} of {len(value)} items>'
     text = repr(value)
     return text if len(text) <= limit else f'{text[:limit]}... ({len(text)} characters)'
+
+
+# A path is shown as it is up to this many characters (Linux's PATH_MAX).
+PATH_LIMIT = 4096
+
+
+def quote_path(path: Any) -> str:
+    """
+    Return a file's path for a message: as it is when printable and short, else ``quote``-d.
+
+    Messages start with the file they are about (``/data/tire.yaml: missing field ...``), so an
+    ordinary path stays unquoted and whole; one with a newline or control character, or longer
+    than any path the system opens, would break the one-line message and goes through
+    :func:`quote`.
+    """
+    text = path if isinstance(path, str) else str(path)
+    if len(text) <= PATH_LIMIT and text.isprintable():
+        return text
+    return quote(text)

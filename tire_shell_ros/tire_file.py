@@ -3,16 +3,29 @@ Read and write tire YAML files (SI units) and turn them into ``model.Tire``.
 
 A tire file names every constant with its unit in the key; a missing field, a non-number, a
 value out of its physical range or an unknown key gets a ``TireFileError`` naming the file and
-the field.
+the field. A tire file is data from anyone: it is read within ``TIRE_FILE_LIMIT_BYTES``,
+without YAML anchors or aliases and at most ``bounded_yaml.MAX_DEPTH`` levels deep
+(``bounded_yaml``), and values appear in messages only through ``quoting.quote``. It never
+names code to run (the safe loader's tags only).
 """
 
 import math
+import os
 import pathlib
 
 import yaml
 
 from tire_shell_ros import paths
+from tire_shell_ros.bounded_yaml import load_bounded_yaml, YamlRefused
 from tire_shell_ros.model.tire import Tire
+from tire_shell_ros.quoting import quote, quote_path
+
+# A tire file is about 1 kB; a larger one is refused before it is read.
+TIRE_FILE_LIMIT_BYTES = 1 << 20
+# A tire's name is a file-name-like identifier (cache files are named for it).
+NAME_LIMIT = 128
+# Unknown keys a message lists before "and N more".
+SHOWN_KEYS = 5
 
 # YAML path -> (Tire attribute, lower bound, upper bound, inclusive lower?)
 FIELDS = {
@@ -41,39 +54,89 @@ class TireFileError(ValueError):
     """A tire file that cannot be used, with the file and field in the message."""
 
 
+def _keys(keys):
+    """Show a few unknown keys, quoted, in a stable order (keys may be of any type)."""
+    ordered = sorted(keys, key=lambda k: (type(k).__name__, str(k)[:200]))
+    shown = ', '.join(quote(k) for k in ordered[:SHOWN_KEYS])
+    more = len(ordered) - SHOWN_KEYS
+    return f'[{shown}]' + (f' and {more} more' if more > 0 else '')
+
+
 def resolve_tire_path(name_or_path):
     """Return the YAML path for a shipped tire name or a user's file path."""
-    candidate = pathlib.Path(str(name_or_path)).expanduser()
-    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
-        if not candidate.is_file():
-            raise TireFileError(f'tire file {candidate} does not exist')
-        return candidate
-    shipped = paths.tires_dir() / f'{name_or_path}.yaml'
-    if shipped.is_file():
-        return shipped
+    text = str(name_or_path)
+    candidate = pathlib.Path(text).expanduser()
+    try:
+        is_path = candidate.suffix in ('.yaml', '.yml') or os.sep in text or candidate.exists()
+        if is_path:
+            if candidate.is_file():
+                return candidate
+            if candidate.exists():
+                raise TireFileError(f'tire file {quote_path(candidate)} is not a regular file')
+            raise TireFileError(f'tire file {quote_path(candidate)} does not exist')
+        shipped = paths.tires_dir() / f'{text}.yaml'
+        if shipped.is_file():
+            return shipped
+    except (OSError, ValueError) as exc:  # a name too long for a path, or with a NUL in it
+        if isinstance(exc, TireFileError):
+            raise
+        raise TireFileError(f'tire {quote(text)} is neither a shipped name nor a readable path '
+                            f'({getattr(exc, "strerror", None) or exc})') from None
     names = ', '.join(sorted(p.stem for p in paths.tires_dir().glob('*.yaml')))
-    raise TireFileError(f'unknown tire {name_or_path!r}: give a YAML path or one of: {names}')
+    raise TireFileError(f'unknown tire {quote(text)}: give a YAML path or one of: {names}')
 
 
 def load_tire(name_or_path):
     """Load a tire by shipped name (``bias_ply_7.50x14``) or YAML path."""
     path = resolve_tire_path(name_or_path)
     try:
-        document = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise TireFileError(f'{path}: cannot read tire YAML: {exc}') from None
+        document = load_bounded_yaml(path, limit_bytes=TIRE_FILE_LIMIT_BYTES)
+    except YamlRefused as exc:
+        raise TireFileError(f'{quote_path(path)}: cannot read tire YAML: {exc}') from None
     return tire_from_dict(document, source=str(path))
+
+
+def _number(source, dotted, node, low, high, inclusive):
+    """Return the field's value as a float in its range, or raise TireFileError naming it."""
+    if isinstance(node, bool) or not isinstance(node, (int, float)):
+        raise TireFileError(f'{source}: field {dotted} must be a number in SI units, '
+                            f'got {quote(node)}')
+    try:
+        value = float(node)
+    except OverflowError:  # an integer beyond any float
+        value = math.inf
+    ok = math.isfinite(value) and value <= high and (value >= low if inclusive else value > low)
+    if not ok:
+        bound = '>=' if inclusive else '>'
+        raise TireFileError(f'{source}: field {dotted} = {quote(node)} is out of range '
+                            f'(must be {bound} {low} and <= {high})')
+    return value
+
+
+def _name(source, document):
+    name = document.get('name')
+    if name is None or name == '':
+        return pathlib.Path(source).stem[:NAME_LIMIT]
+    if isinstance(name, (dict, list, bool)) or len(str(name)) > NAME_LIMIT:
+        raise TireFileError(f'{source}: name must be a text of at most {NAME_LIMIT} '
+                            f'characters, got {quote(name)}')
+    return str(name)
 
 
 def tire_from_dict(document, source='<dict>'):
     """Validate a parsed tire document and build a ``Tire``."""
+    source = quote_path(source)
     if not isinstance(document, dict):
         raise TireFileError(f'{source}: a tire file is a mapping, got {type(document).__name__}')
     unknown = set(document) - KNOWN_TOP
     if unknown:
-        raise TireFileError(f'{source}: unknown field(s) {sorted(unknown)} '
+        raise TireFileError(f'{source}: unknown field(s) {_keys(unknown)} '
                             f'(units go in the key, e.g. youngs_modulus_Pa)')
-    values = {'name': str(document.get('name') or pathlib.Path(source).stem)}
+    for section in ('shell', 'foundation', 'loss', 'validity'):
+        if section in document and not isinstance(document[section], dict):
+            raise TireFileError(f'{source}: {section} must be a mapping of fields, got '
+                                f'{quote(document[section])}')
+    values = {'name': _name(source, document)}
     for spec, required in ((FIELDS, True), (OPTIONAL, False)):
         for key_path, (attr, low, high, inclusive) in spec.items():
             dotted = '.'.join(key_path)
@@ -84,22 +147,12 @@ def tire_from_dict(document, source='<dict>'):
                 if required:
                     raise TireFileError(f'{source}: missing field {dotted}')
                 continue
-            if isinstance(node, bool) or not isinstance(node, (int, float)):
-                raise TireFileError(f'{source}: field {dotted} must be a number in SI units, '
-                                    f'got {node!r}')
-            value = float(node)
-            ok = math.isfinite(value) and value <= high and (
-                value >= low if inclusive else value > low)
-            if not ok:
-                bound = '>=' if inclusive else '>'
-                raise TireFileError(f'{source}: field {dotted} = {value!r} is out of range '
-                                    f'(must be {bound} {low} and <= {high})')
-            values[attr] = value
+            values[attr] = _number(source, dotted, node, low, high, inclusive)
     for section in ('shell', 'foundation', 'loss', 'validity'):
         known = {k[1] for k in list(FIELDS) + list(OPTIONAL) if k[0] == section}
         extra = set(document.get(section) or {}) - known
         if extra:
-            raise TireFileError(f'{source}: unknown field(s) in {section}: {sorted(extra)}')
+            raise TireFileError(f'{source}: unknown field(s) in {section}: {_keys(extra)}')
     if values['outer_radius_m'] <= values['structural_radius_m']:
         raise TireFileError(f'{source}: shell.outer_radius_m must exceed '
                             f'shell.structural_radius_m (a0 > a)')
@@ -122,11 +175,22 @@ def tire_to_dict(tire, description='', provenance=''):
 
 
 def save_tire(tire, path, description='', provenance='', overwrite=False):
-    """Write a tire YAML file; refuses to replace an existing file unless ``overwrite``."""
+    """
+    Write a tire YAML file; refuses to replace an existing file unless ``overwrite``.
+
+    The document is validated as ``load_tire`` will read it, so a file that would not load
+    (say, a negative inflation pressure) is never written.
+    """
     path = pathlib.Path(path)
-    if path.exists() and not overwrite:
-        raise TireFileError(f'{path} exists; pass overwrite to replace it')
-    text = yaml.safe_dump(tire_to_dict(tire, description, provenance), sort_keys=False)
-    path.write_text('# tire_shell_ros tire file, SI units (written by tire-shell calibrate)\n'
-                    + text)
+    document = tire_to_dict(tire, description, provenance)
+    tire_from_dict(document, source=str(path))
+    text = yaml.safe_dump(document, sort_keys=False)
+    try:
+        if path.exists() and not overwrite:
+            raise TireFileError(f'{quote_path(path)} exists; pass overwrite to replace it')
+        path.write_text('# tire_shell_ros tire file, SI units (written by tire-shell '
+                        'calibrate)\n' + text)
+    except OSError as exc:
+        raise TireFileError(f'{quote_path(path)}: cannot write the tire file: '
+                            f'{exc.strerror or exc}') from None
     return path
