@@ -41,6 +41,9 @@
     # soak, bench/soak.py) | single_threaded (rclpy's default; drops at that rate here).
     # tire_shell_wheels spins all its wheels with the first wheel's.
     executor: 'events'
+    # A table reload (new tire, loss_law or table_path) still running after this [s] is given
+    # up: ERROR, the previous table keeps serving.
+    table_load_timeout: 120.0
     # Period of the /diagnostics status [s].
     diagnostics_period: 1.0
     # Simulated time from /clock (vehicle simulators).

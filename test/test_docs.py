@@ -448,3 +448,17 @@ def test_quoted_numbers_are_the_codes(source_root, tires, committed):
         if quote not in text:
             wrong.append(f'{page} should say: {quote}')
     assert not wrong, '\n'.join(wrong)
+
+
+def test_every_node_parameter_is_in_the_readme_table_and_the_shipped_params(source_root):
+    import yaml
+
+    from tire_shell_ros.node.parameters import SPECS
+    readme = (source_root / 'README.md').read_text(encoding='utf-8')
+    rows = {line.split('|')[1].strip().strip('`') for line in readme.splitlines()
+            if line.startswith('| `')}
+    shipped = yaml.safe_load((source_root / 'config' / 'params.yaml').read_text())
+    shared = shipped['/**']['ros__parameters']
+    for spec in SPECS:
+        assert spec.name in rows, f'README parameter table lacks {spec.name}'
+        assert spec.name in shared or spec.name in ('wheel_joint', 'frame_id'), spec.name

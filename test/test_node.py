@@ -283,11 +283,19 @@ def test_reversed_rotation_flips_drag_and_moment(wheel):
     ('table_path', '/nonexistent/table.npz', 'table_path'),
     ('publish_mode', 'sometimes', 'on_input, rate'),
     ('stale_timeout', 0.0, 'stale_timeout out of range'),
+    # Hostile strings are refused with the limit, quoted short (issue 17).
+    ('frame_id', 'f' * 1_000_000, 'frame_id is 1000000 characters long, the limit is 256'),
+    ('tire', 't' * 1_000_000, 'tire is 1000000 characters long, the limit is 4096'),
+    ('table_path', '/' + 'p' * 1_000_000, 'the limit is 4096'),
+    ('record_path', 'r' * 1_000_000, 'record_path is 1000000 characters long'),
+    ('wheel_joint', 'j' * 100_000, 'the limit is 256'),
+    ('table_path', '/tmp/' + 'n' * 300 + '.npz', 'File name too long'),
 ])
 def test_bad_parameter_is_rejected_and_the_old_value_kept(wheel, name, value, words):
     (result,) = wheel.peer.set_parameters(NODE, {name: value})
     assert not result.successful
     assert words in result.reason
+    assert len(result.reason) < 500 and 'internal error' not in result.reason
     # The node still works with its old values.
     _wrench, _patch, state = wheel.send(30.0, 0.02)
     assert dict(zip(STATE_FIELDS, state.data))['pressure_Pa'] == pytest.approx(PRESSURE_PA)

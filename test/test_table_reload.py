@@ -106,3 +106,39 @@ def test_the_fallback_pressure_follows_the_serving_tire(slot, tables):
     loader = GatedLoader(tables)
     _finish(loader, (BELTED, slot.reload(_config(tire=BELTED), loader)))
     assert slot.fallback_pressure_Pa == tables[BELTED].tire.inflation_pressure_Pa
+
+
+@pytest.mark.parametrize('error', [RecursionError('maximum recursion depth exceeded'),
+                                   MemoryError('Unable to allocate 72.8 TiB'),
+                                   KeyError('x' * 1_000_000)])
+def test_any_failure_of_a_load_keeps_the_old_table_and_names_it(slot, tables, error):
+    serving = slot.table
+
+    def loader(_config):
+        raise error
+
+    slot.reload(_config(tire=BELTED), loader).join(20.0)
+    assert slot.table is serving
+    assert policy.level_of(slot.status.condition) == policy.ERROR
+    assert type(error).__name__ in slot.status.text and BELTED in slot.status.text
+    assert len(slot.status.text) < 1000          # a huge value is quoted short
+
+
+def test_a_load_past_table_load_timeout_is_given_up_and_its_late_result_unused(slot, tables):
+    serving = slot.table
+    loader = GatedLoader(tables)
+    thread = slot.reload(_config(tire=BELTED, table_load_timeout=1.0), loader)
+    assert thread.is_alive()
+    gave_up = threading.Event()
+    original = slot._report
+
+    def report(condition, text):
+        original(condition, text)
+        if condition == 'table_reload_failed':
+            gave_up.set()
+    slot._report = report
+    assert gave_up.wait(20.0)
+    assert 'table_load_timeout 1 s' in slot.status.text and slot.table is serving
+    _finish(loader, (BELTED, thread))             # the load ends after all: not used
+    assert slot.table is serving
+    assert slot.status.condition == 'table_reload_failed'

@@ -10,6 +10,8 @@ from typing import Any
 
 # At most this many characters of a value appear in a message.
 QUOTE_LIMIT = 80
+# At most this many characters of an error's own text (which may itself quote a value).
+TEXT_LIMIT = 400
 
 
 def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
@@ -49,3 +51,11 @@ def quote_path(path: Any) -> str:
     if len(text) <= PATH_LIMIT and text.isprintable():
         return text
     return quote(text)
+
+
+def shorten(text: str, limit: int = TEXT_LIMIT) -> str:
+    """Return ``text`` (an error's message) cut to ``limit`` characters, saying how long it was."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f'{text[:limit]}... ({len(text)} characters)'

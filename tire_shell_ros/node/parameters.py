@@ -19,6 +19,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 
+from tire_shell_ros.quoting import quote, shorten
 from tire_shell_ros.tire_file import resolve_tire_path, TireFileError
 
 
@@ -33,6 +34,11 @@ class Spec:
     high: Optional[float] = None
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    max_length: Optional[int] = None     # strings: at most this many characters
+
+    def __post_init__(self) -> None:
+        if isinstance(self.default, str) and not self.choices and self.max_length is None:
+            raise ValueError(f'string parameter {self.name} needs a max_length')
 
     def descriptor(self) -> ParameterDescriptor:
         """Return the ``ParameterDescriptor`` rclpy enforces and ``ros2 param`` shows."""
@@ -40,6 +46,8 @@ class Spec:
         if self.choices:
             text += ' One of: ' + ', '.join(self.choices) + '.'
         kwargs: dict[str, Any] = {'description': text, 'read_only': self.read_only}
+        if self.max_length is not None:
+            kwargs['additional_constraints'] = f'at most {self.max_length} characters'
         if self.low is not None and self.high is not None and isinstance(self.default, float):
             kwargs['floating_point_range'] = [
                 FloatingPointRange(from_value=float(self.low), to_value=float(self.high))]
@@ -49,12 +57,19 @@ class Spec:
         return ParameterDescriptor(**kwargs)
 
 
+# Longest accepted path and name parameters [characters]: Linux's PATH_MAX, and a name far
+# longer than any frame, joint or topic name in use (a 1 MB frame_id went into every wrench).
+PATH_MAX = 4096
+NAME_MAX = 256
+
 SPECS = (
     Spec('tire', 'bias_ply_7.50x14',
-         'Tire: a shipped name (bias_ply_7.50x14, belted_7.50x14) or a tire YAML path.'),
+         'Tire: a shipped name (bias_ply_7.50x14, belted_7.50x14) or a tire YAML path.',
+         max_length=PATH_MAX),
     Spec('table_path', '',
          'Lookup table file (.npz from tire-shell build-table); empty: build and cache the '
-         "default table of `tire` and `loss_law`. A table file's own tire is used."),
+         "default table of `tire` and `loss_law`. A table file's own tire is used.",
+         max_length=PATH_MAX),
     Spec('loss_law', 'viscous', 'Damping law of the shell model.',
          choices=('viscous', 'structural')),
     Spec('inflation_pressure', 0.0,
@@ -62,7 +77,8 @@ SPECS = (
          "0: the tire file's own (output_policy.fallback_pressure_Pa).",
          low=0.0, high=2.0e6),
     Spec('frame_id', 'wheel',
-         'frame_id of tire_wrench: the wheel frame at the axle (REP 103: x forward, z up).'),
+         'frame_id of tire_wrench: the wheel frame at the axle (REP 103: x forward, z up).',
+         max_length=NAME_MAX),
     Spec('publish_mode', 'on_input',
          'on_input: publish on every wheel-speed message; rate: publish at publish_rate.',
          choices=('on_input', 'rate')),
@@ -80,19 +96,25 @@ SPECS = (
     Spec('record', False, 'Record inputs and outputs to an MCAP bag at record_path.'),
     Spec('record_path', '',
          'Bag folder; empty: tire_shell_<namespace>_<UTC time> in the working directory. An '
-         'existing folder is never overwritten: a _<UTC time> suffix is added.'),
+         'existing folder is never overwritten: a _<UTC time> suffix is added.',
+         max_length=PATH_MAX),
     Spec('wheel_speed_source', 'topic',
          'topic: std_msgs/Float64 on wheel_speed; joint_state: the velocity of wheel_joint in '
          'sensor_msgs/JointState on joint_state_topic (its header stamp goes to the outputs).',
          choices=('topic', 'joint_state'), read_only=True),
     Spec('joint_state_topic', 'joint_states',
          'JointState topic in wheel_speed_source joint_state (relative, or /joint_states).',
-         read_only=True),
-    Spec('wheel_joint', '', "Name of this wheel's joint in the JointState messages."),
+         read_only=True, max_length=NAME_MAX),
+    Spec('wheel_joint', '', "Name of this wheel's joint in the JointState messages.",
+         max_length=NAME_MAX),
     Spec('executor', 'single_threaded',
          'Executor main() spins the node with: single_threaded (rclpy default) or events '
          '(rclpy.experimental.EventsExecutor).',
          choices=('single_threaded', 'events'), read_only=True),
+    Spec('table_load_timeout', 120.0,
+         'A table reload still running after this [s] is given up (ERROR): the previous table '
+         'keeps serving. A cache miss builds the default table (0.3 s viscous, 2-3 s '
+         'structural on 2 cores).', low=1.0, high=3600.0),
     Spec('diagnostics_period', 1.0, 'Period of the /diagnostics status [s] (steady clock).',
          low=0.05, high=60.0, read_only=True),
 )
@@ -120,6 +142,7 @@ class Config:
     joint_state_topic: str
     wheel_joint: str
     executor: str
+    table_load_timeout: float
     diagnostics_period: float
 
     def replaced(self, changes: dict[str, Any]) -> 'Config':
@@ -143,13 +166,16 @@ def declare(node: Node) -> Config:
 
 def _check_choice(spec: Spec, value: Any) -> Optional[str]:
     if spec.choices and value not in spec.choices:
-        return (f'{spec.name} must be one of {", ".join(spec.choices)}; got {value!r}')
+        return f'{spec.name} must be one of {", ".join(spec.choices)}; got {quote(value)}'
     return None
 
 
 def _check_value(name: str, value: Any) -> Optional[str]:
     """Return why ``value`` is not acceptable for parameter ``name``, or None."""
     spec = SPEC_BY_NAME[name]
+    if spec.max_length is not None and len(value) > spec.max_length:
+        return (f'{name} is {len(value)} characters long, the limit is {spec.max_length}: '
+                f'{quote(value)}')
     reason = _check_choice(spec, value)
     if reason:
         return reason
@@ -157,9 +183,16 @@ def _check_value(name: str, value: Any) -> Optional[str]:
         try:
             resolve_tire_path(value)
         except TireFileError as exc:
-            return f'tire: {exc}'
-    elif name == 'table_path' and value and not pathlib.Path(value).expanduser().is_file():
-        return f'table_path: no table file at {value!r} (empty builds the default table)'
+            return f'tire: {shorten(str(exc))}'
+        except OSError as exc:
+            return f'tire: cannot use {quote(value)}: {exc.strerror}'
+    elif name == 'table_path' and value:
+        try:
+            found = pathlib.Path(value).expanduser().is_file()
+        except OSError as exc:
+            return f'table_path: cannot use {quote(value)}: {exc.strerror}'
+        if not found:
+            return f'table_path: no table file at {quote(value)} (empty builds the default table)'
     elif name == 'inflation_pressure' and not value >= 0.0:
         return f"inflation_pressure must be >= 0 Pa (0: the tire file's own); got {value!r}"
     elif name == 'frame_id' and not value.strip():

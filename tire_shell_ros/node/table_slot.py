@@ -4,7 +4,11 @@ Which lookup table a tire node serves from, and the reloads that replace it.
 Node layer, but no rclpy: ``TireShellNode`` owns one ``TableSlot``, and the tests drive one
 directly. A reload loads on a worker thread while the old table serves; with several reloads in
 flight the last one asked for is put in service (not the last to finish), and only its failure
-is reported. The fallback inflation pressure (``output_policy.fallback_pressure_Pa``) depends on
+is reported. Any failure of a load (an exception of any kind, or no result within
+``table_load_timeout``) keeps the old table serving and ends as an ERROR naming the file; the
+texts are bounded (``quoting``), whatever the file held.
+
+The fallback inflation pressure (``output_policy.fallback_pressure_Pa``) depends on
 the serving table's tire, so it lives here too.
 """
 
@@ -13,6 +17,7 @@ from typing import Callable, Optional
 
 from tire_shell_ros import output_policy as policy
 from tire_shell_ros.node.parameters import Config
+from tire_shell_ros.quoting import quote, shorten
 from tire_shell_ros.table import default_table, TableError, TireTable
 
 
@@ -42,11 +47,19 @@ def load_table(config: Config) -> TireTable:
         else:
             table = default_table(config.tire, loss_law=config.loss_law)
     except (TableError, OSError, ValueError) as exc:
-        raise TableLoadError(f'cannot load the lookup table: {exc}') from None
+        raise TableLoadError(f'cannot load the lookup table: {shorten(str(exc))}') from None
+    except Exception as exc:  # e.g. RecursionError, MemoryError from a hostile file
+        raise TableLoadError(f'cannot load the lookup table for {_source(config)}: '
+                             f'{type(exc).__name__}: {shorten(str(exc))}') from None
     # Warm up: the first lookup loads the compiled kernel (~0.3 s). Inside the first
     # wheel-speed callback it made a 1 kHz stream overflow qos_depth.
     table.lookup(1.0, 0.02, policy.fallback_pressure_Pa(config.inflation_pressure, table.tire))
     return table
+
+
+def _source(config: Config) -> str:
+    return (f'table_path {quote(config.table_path)}' if config.table_path
+            else f'tire {quote(config.tire)} ({config.loss_law})')
 
 
 # report(condition or None, text): the slot's status for the node's 'table' health key.
@@ -70,7 +83,7 @@ class TableSlot:
     Raises
     ------
     TableLoadError
-        If the start-up table cannot be loaded.
+        If the start-up table cannot be loaded (any failure of ``load_table``).
 
     """
 
@@ -106,18 +119,36 @@ class TableSlot:
         with self._lock:
             self._generation += 1
             generation = self._generation
-        self._report('table_loading', f'loading the table for {config.tire} '
-                     f'({config.loss_law}); outputs use the previous table until then')
+        self._report('table_loading', f'loading the table for {_source(config)}; outputs use '
+                     'the previous table until then')
         thread = threading.Thread(target=self._load, args=(config, generation, loader),
                                   name='table-reload', daemon=True)
         thread.start()
+        watchdog = threading.Timer(config.table_load_timeout, self._give_up,
+                                   args=(config, generation))
+        watchdog.daemon = True
+        watchdog.start()
         return thread
+
+    def _give_up(self, config: Config, generation: int) -> None:
+        """Give the load of ``generation`` up (too long): the previous table keeps serving."""
+        with self._lock:
+            if generation != self._generation:
+                return          # it finished, or a later request decides
+            self._generation += 1      # its result, if it ever comes, is not used
+            serving = self._table
+        self._report('table_reload_failed', f'loading the table for {_source(config)} took '
+                     f'longer than table_load_timeout {config.table_load_timeout:g} s; still '
+                     f'using the previous table ({serving.tire.name}, {serving.loss_law})')
 
     def _load(self, config: Config, generation: int,
               loader: Callable[[Config], TireTable]) -> None:
         try:
             table = loader(config)
-        except TableLoadError as exc:
+        except Exception as exc:  # whatever a load raises, the old table serves
+            if not isinstance(exc, TableLoadError):
+                exc = TableLoadError(f'cannot load the lookup table for {_source(config)}: '
+                                     f'{type(exc).__name__}: {shorten(str(exc))}')
             with self._lock:
                 if generation != self._generation:
                     return      # a later request decides what serves
@@ -128,9 +159,10 @@ class TableSlot:
             return
         with self._lock:
             if generation != self._generation:
-                self._log(f'table for {config.tire} ({config.loss_law}) loaded after a later '
-                          'request: not used')
+                self._log(f'table for {_source(config)} loaded after a later request or after '
+                          'table_load_timeout: not used')
                 return
+            self._generation += 1      # done: the watchdog finds nothing to give up
             self._table = table
             self._fallback_Pa = policy.fallback_pressure_Pa(self._pressure_setting_Pa,
                                                             table.tire)
