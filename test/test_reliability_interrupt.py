@@ -77,7 +77,7 @@ def _record_with_interrupt(bag, k):
         writer.finish()          # record.finish_bag: it reports BagError, anything else escapes
     except BagError as exc:
         problems.append(f'finish: {exc}')
-    except Exception as exc:  # noqa: BLE001 - what would be a traceback in main
+    except Exception as exc:  # what would be a traceback in main
         problems.append(f'finish raised {type(exc).__name__}: {exc}')
     return interrupted, seen[0], problems
 
@@ -99,7 +99,7 @@ def _check_bag(bag):
     try:
         with open(bag / f'{bag.name}_0.mcap', 'rb') as stream:
             indexed = sum(1 for _ in make_reader(stream, validate_crcs=True).iter_messages())
-    except Exception as exc:  # noqa: BLE001 - any mcap error is the finding
+    except Exception as exc:  # any mcap error is the finding
         return problems + [f'mcap reader: {type(exc).__name__}: {exc}']
     if not scanned == indexed == meta['message_count']:
         problems.append(f'messages: scanned {scanned}, indexed {indexed}, metadata.yaml '
@@ -211,7 +211,7 @@ def test_node_main_exits_cleanly_when_the_signal_lands_between_two_waits(
     try:
         code = tire_shell_node.main(['tire_shell_node', '--ros-args', '-r', '__ns:=/race',
                                      '-p', 'record:=true', '-p', f'record_path:={bag}'])
-    except Exception as exc:  # noqa: BLE001 - escaping main is the bug: a traceback
+    except Exception as exc:  # escaping main is the bug: a traceback
         code = f'{type(exc).__name__} escaped main: {exc}'
     finally:
         monkeypatch.undo()

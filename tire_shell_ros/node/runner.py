@@ -255,7 +255,7 @@ def run(main, args=None, *, label, startup_errors=()):
     with stop_on_signals(stop):
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        except Exception as exc:  # noqa: BLE001 - rcl's RCLError: e.g. a params file YAML error
+        except Exception as exc:  # rcl's RCLError: e.g. a params file YAML error
             print(f'{label}: cannot start: {exc}', file=sys.stderr)
             return 2
         try:

@@ -53,7 +53,7 @@ def guarded(role):
         def callback(self, *args):
             try:
                 return method(self, *args)
-            except Exception as exc:  # noqa: BLE001 - a callback must never take the node down
+            except Exception as exc:  # a callback must never take the node down
                 self.report_exception(role, exc)
                 return None
         return callback
@@ -201,7 +201,7 @@ class TireShellNode(Node):
         """Validate proposed parameter values (only this node's names); no side effects."""
         try:
             return parameters.validate(params, self._config)
-        except Exception as exc:  # noqa: BLE001 - refuse, with the reason, rather than crash
+        except Exception as exc:  # refuse, with the reason, rather than crash
             return SetParametersResult(
                 successful=False, reason=f'internal error validating parameters: {exc!r}')
 
@@ -246,7 +246,7 @@ class TireShellNode(Node):
         path = unique_bag_path(config.record_path, self.get_namespace())
         try:
             self.recorder = Recorder(path)
-        except Exception as exc:  # noqa: BLE001 - BagError or OSError: report, keep running
+        except Exception as exc:  # BagError or OSError: report, keep running
             self.recorder = None
             self.health.set('recording', policy.level_of('recording_failed'),
                             f'cannot record to {path}: {exc}; outputs '
@@ -506,7 +506,7 @@ class TireShellNode(Node):
                                 throttle_duration_sec=5.0)
         try:
             self.publish_diagnostics()
-        except Exception:  # noqa: BLE001 - never raise out of the error path
+        except Exception:  # never raise out of the error path
             pass
 
     def _key_values(self):
