@@ -15,3 +15,11 @@ class BagWriteError(BagError):
 
 class BagFormatError(BagError):
     """A file is not a readable MCAP / rosbag2 bag."""
+
+
+class BagPathError(BagFormatError):
+    """A bag names a file outside its folder (absolute, ``..``, a link leaving it): refused."""
+
+
+class BagLimitError(BagFormatError):
+    """A bag exceeds a limit of its reader (e.g. a chunk's size); raising the limit reads it."""

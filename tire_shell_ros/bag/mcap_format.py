@@ -35,7 +35,9 @@ import zlib
 
 import numpy as np
 
-from tire_shell_ros.bag.errors import BagError, BagFormatError
+from tire_shell_ros.bag import limits
+from tire_shell_ros.bag.errors import BagError, BagFormatError, BagLimitError
+from tire_shell_ros.quoting import quote
 
 MAGIC = b'\x89MCAP0\r\n'
 
@@ -266,28 +268,52 @@ def compressor(compression, level=None):
     raise BagError(f'unknown compression {compression!r}; choose one of {", ".join(COMPRESSIONS)}')
 
 
-def decompress(compression, data, size, where):
+def decompress(compression, data, size, where, limit=limits.MAX_CHUNK_BYTES):
     """
-    Decompress a chunk's records (``size`` bytes uncompressed).
+    Decompress a chunk's records (``size`` bytes uncompressed), never past ``size``.
+
+    The declared size is checked against ``limit`` before anything is allocated, and the codec
+    is told to stop there: zstd's own frame header must agree with ``size`` (or say nothing,
+    and then ``max_output_size`` bounds the output); lz4 is read with ``max_length``. A chunk
+    that expands beyond what it declares is corrupt, not a reason to allocate more.
 
     Raises
     ------
+    BagLimitError
+        If ``size`` is over ``limit``.
     BagFormatError
-        Naming ``where``, if the codec fails or is unknown.
+        Naming ``where``, if the codec fails, is unknown, or the output is not ``size`` bytes.
 
     """
+    if size > limit:
+        raise BagLimitError(
+            f'{where}: declares {size} bytes uncompressed, over the limit of {limit} bytes '
+            '(a trusted bag with larger chunks is read with --max-chunk-bytes)')
     if compression == '':
         return bytes(data)
     try:
         if compression == 'zstd':
             import zstandard
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            declared = zstandard.frame_content_size(data)
+            if declared not in (-1, size):
+                raise BagFormatError(f'{where}: its zstd frame declares {declared} bytes, the '
+                                     f'chunk {size}')
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=max(size, 1))
         if compression == 'lz4':
             import lz4.frame
-            return lz4.frame.decompress(data)
+            decompressor = lz4.frame.LZ4FrameDecompressor()
+            records = decompressor.decompress(data, max_length=size + 1)
+            if len(records) > size or not decompressor.eof:
+                raise BagFormatError(
+                    f'{where}: lz4 frame ' + ('expands beyond' if len(records) > size
+                                              else 'ends before')
+                    + f' the {size} bytes the chunk declares')
+            return records
+    except BagFormatError:
+        raise
     except Exception as exc:  # noqa: BLE001 - any codec failure is a corrupt chunk
         raise BagFormatError(f'{where}: cannot decompress {compression} chunk: {exc}') from None
-    raise BagFormatError(f'{where}: unsupported chunk compression {compression!r}')
+    raise BagFormatError(f'{where}: unsupported chunk compression {quote(compression)}')
 
 
 # -- scanning -----------------------------------------------------------------------------------
@@ -311,14 +337,14 @@ def _read_string_map(buf, pos):
 
 
 def _complete_records(buf):
-    """Yield (opcode, offset) of each record of a chunk's records, up to the first torn one."""
+    """Yield (opcode, offset, length) of each record of a chunk's records, up to a torn one."""
     pos, size = 0, len(buf)
     while pos + RECORD_HEAD.size <= size:
         opcode, length = RECORD_HEAD.unpack_from(buf, pos)
         end = pos + RECORD_HEAD.size + length
         if end > size:
             return
-        yield opcode, pos
+        yield opcode, pos, length
         pos = end
 
 
@@ -326,13 +352,14 @@ class Source:
     """A chunk, or a run of messages outside chunks, of one file."""
 
     __slots__ = ('file', 'start_ns', 'end_ns', 'data_offset', 'data_size', 'uncompressed_size',
-                 'crc', 'compression', 'index', 'index_trusted', 'plain', 'record_offset',
-                 'record_end', 'order')
+                 'crc', 'compression', 'index', 'index_trusted', 'index_broken', 'plain',
+                 'record_offset', 'record_end', 'order')
 
     def __init__(self, scan):
         self.file = scan
         self.index = {}
         self.index_trusted = False
+        self.index_broken = False  # a MessageIndex of this chunk did not fit its record
         self.plain = None
         self.order = 0
 
@@ -351,6 +378,13 @@ class FileScan:
         The ``.mcap`` file; memory-mapped until :meth:`close`.
     index : int
         The file's place in its bag (kept as ``index`` for the caller's bookkeeping).
+    max_chunk_bytes : int
+        A chunk declaring more uncompressed bytes is refused when read (``limits``).
+
+    Nothing the file declares sizes an allocation unchecked: record, string and index lengths
+    are checked against the record that holds them, chunk sizes against ``max_chunk_bytes``,
+    and a message index is used only if every entry points at a message record inside its
+    chunk (else the chunk's records are walked).
 
     Raises
     ------
@@ -359,9 +393,10 @@ class FileScan:
 
     """
 
-    def __init__(self, path, index=0):
+    def __init__(self, path, index=0, *, max_chunk_bytes=limits.MAX_CHUNK_BYTES):
         self.path = pathlib.Path(path)
         self.index = index
+        self.max_chunk_bytes = int(max_chunk_bytes)
         self.schemas = {}  # id -> (name, encoding, text)
         self.channels = {}  # id -> (topic, message_encoding, schema_id, metadata)
         self.sources = []
@@ -407,7 +442,7 @@ class FileScan:
                 break
             if opcode != OP_MESSAGE_INDEX and last_chunk is not None:
                 # The chunk's index group ended with a complete record: trust it.
-                last_chunk.index_trusted = bool(last_chunk.index)
+                last_chunk.index_trusted = bool(last_chunk.index) and not last_chunk.index_broken
                 last_chunk = None
             if opcode != OP_MESSAGE and plain is not None:
                 plain = None
@@ -419,7 +454,7 @@ class FileScan:
                         self._footer(end)
                         break
                     if opcode == OP_STATISTICS:
-                        self._statistics(body)
+                        self._statistics(body, end)
                 elif opcode == OP_HEADER:
                     self.profile, p = _read_string(buf, body)
                     self.library, _ = _read_string(buf, p)
@@ -428,7 +463,10 @@ class FileScan:
                 elif opcode == OP_MESSAGE_INDEX and last_chunk is not None:
                     (channel_id,) = U16.unpack_from(buf, body)
                     (pairs_len,) = U32.unpack_from(buf, body + 2)
-                    last_chunk.index[channel_id] = (body + 6, pairs_len)
+                    if body + 6 + pairs_len > end or pairs_len % 16:
+                        last_chunk.index_broken = True   # walk the chunk's records instead
+                    else:
+                        last_chunk.index[channel_id] = (body + 6, pairs_len)
                 elif opcode == OP_MESSAGE:
                     plain = self._plain_message(plain, body, end, pos)
                 elif opcode == OP_METADATA:
@@ -449,7 +487,7 @@ class FileScan:
                 self.good_end = pos
         self.truncated = not self.finished
         if last_chunk is not None and not self.problem:
-            last_chunk.index_trusted = bool(last_chunk.index)
+            last_chunk.index_trusted = bool(last_chunk.index) and not last_chunk.index_broken
         # Writers such as libmcap put Schema and Channel records inside chunks; a finished file
         # repeats them in the summary, an unfinished one must be looked into.
         for source in self.sources:
@@ -461,9 +499,12 @@ class FileScan:
                 records = self.chunk_records(source)
             except BagFormatError:
                 continue
-            for opcode, pos in _complete_records(records):
+            for opcode, pos, _length in _complete_records(records):
                 if opcode == OP_SCHEMA or opcode == OP_CHANNEL:
-                    self._definition(records, opcode, pos + RECORD_HEAD.size)
+                    try:
+                        self._definition(records, opcode, pos + RECORD_HEAD.size)
+                    except struct.error:
+                        continue      # a malformed definition defines nothing
 
     def _footer(self, end):
         # Finished means the footer and the closing magic are both there.
@@ -487,11 +528,13 @@ class FileScan:
             mapping, _ = _read_string_map(buf, p)
             self.channels.setdefault(channel_id, (topic, encoding, schema_id, mapping))
 
-    def _statistics(self, body):
+    def _statistics(self, body, end_of_record):
         (count,) = U64.unpack_from(self.buf, body)
         start, end = struct.unpack_from('<QQ', self.buf, body + 26)
         p = body + 42
         (map_len,) = U32.unpack_from(self.buf, p)
+        if p + 4 + map_len > end_of_record:
+            raise struct.error('statistics channel counts longer than their record')
         counts = {}
         for q in range(p + 4, p + 4 + map_len, 10):
             channel_id, n = struct.unpack_from('<HQ', self.buf, q)
@@ -513,6 +556,8 @@ class FileScan:
         return source
 
     def _plain_message(self, plain, body, end, record_offset):
+        if end - body < MESSAGE_FIXED_BODY:
+            raise struct.error('message record shorter than its fixed fields')
         (log_time,) = U64.unpack_from(self.buf, body + 6)
         if plain is None:
             plain = Source(self)
@@ -530,7 +575,8 @@ class FileScan:
         """Decompressed records of a chunk, CRC checked."""
         where = f'{self.path} (chunk at byte {source.record_offset})'
         data = self.buf[source.data_offset:source.data_offset + source.data_size]
-        records = decompress(source.compression, data, source.uncompressed_size, where)
+        records = decompress(source.compression, data, source.uncompressed_size, where,
+                             self.max_chunk_bytes)
         if len(records) != source.uncompressed_size:
             raise BagFormatError(f'{where}: {len(records)} bytes, header says '
                                  f'{source.uncompressed_size}')
@@ -569,12 +615,23 @@ class FileScan:
         order = np.lexsort((offs, times))
         times, offs, chans = times[order], offs[order], chans[order]
         raw = np.frombuffer(records, dtype=np.uint8)
-        if len(offs) and int(offs.max()) + MESSAGE_HEAD_SIZE > len(raw):
-            raise BagFormatError(f'{self.path}: message index points past its chunk')
+        size = len(raw)
+        if int(offs.min()) < 0 or int(offs.max()) + MESSAGE_HEAD_SIZE > size:
+            return self._walk(records, None, channel_ids)     # the index is not this chunk's
         lengths = raw[offs[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel()
+        # Each entry must be a message record of its channel, inside the chunk, and all of them
+        # together no longer than the chunk: then cutting them out copies at most the chunk
+        # (a crafted index repeating one large message would otherwise copy it per entry).
+        opcodes = raw[offs]
+        entry_channels = raw[offs + 9].astype(np.int64) | (raw[offs + 10].astype(np.int64) << 8)
+        if (bool(np.any(lengths > size)) or int(lengths.min()) < MESSAGE_FIXED_BODY
+                or bool(np.any(opcodes != OP_MESSAGE)) or bool(np.any(entry_channels != chans))):
+            return self._walk(records, None, channel_ids)
+        ends = offs + 9 + lengths.astype(np.int64)
+        if int(ends.max()) > size or int(lengths.sum()) - MESSAGE_FIXED_BODY * len(offs) > size:
+            return self._walk(records, None, channel_ids)
         pubs = raw[offs[:, None] + 23 + np.arange(8)].copy().view('<u8').ravel()
         starts = offs + MESSAGE_HEAD_SIZE
-        ends = offs + 9 + lengths.astype(np.int64)
         datas = [records[s:e] for s, e in zip(starts.tolist(), ends.tolist())]
         return chans, times, pubs.astype(np.int64), datas
 
@@ -582,9 +639,16 @@ class FileScan:
         chans, times, pubs, datas = [], [], [], []
         head = MESSAGE_HEAD
         if offsets is None:
-            positions = [pos for opcode, pos in _complete_records(buf) if opcode == OP_MESSAGE]
+            positions = []
+            for opcode, pos, length in _complete_records(buf):
+                if opcode != OP_MESSAGE:
+                    continue
+                if length < MESSAGE_FIXED_BODY:
+                    raise BagFormatError(f'{self.path}: a message record of {length} bytes at '
+                                         f'byte {pos} of a chunk, shorter than its fixed fields')
+                positions.append(pos)
         else:
-            positions = offsets
+            positions = offsets   # checked by _plain_message
         for pos in positions:
             _op, length, channel_id, _seq, log_time, pub_time = head.unpack_from(buf, pos)
             if channel_id not in channel_ids:
