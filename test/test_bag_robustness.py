@@ -121,11 +121,14 @@ def test_fsync_failure_in_finish_still_closes_the_file_and_writes_metadata(
     mcap_file = bag / 'sync_0.mcap'
     assert _descriptors_on(mcap_file)
     real_fsync, calls = os.fsync, []
+    target = os.path.realpath(mcap_file)
 
     def fsync(fd):
-        calls.append(fd)
-        if len(calls) == (1 if failing == 'last chunk' else 2):
-            raise OSError(errno.EIO, 'Input/output error')
+        # The .mcap file's fsyncs are counted (metadata.yaml and its folder are synced too).
+        if os.readlink(f'/proc/self/fd/{fd}') == target:
+            calls.append(fd)
+            if len(calls) == (1 if failing == 'last chunk' else 2):
+                raise OSError(errno.EIO, 'Input/output error')
         real_fsync(fd)
     monkeypatch.setattr(os, 'fsync', fsync)
     with pytest.raises(BagWriteError, match='sync_0.mcap: fsync failed'):

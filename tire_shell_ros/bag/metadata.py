@@ -5,16 +5,22 @@ Jazzy writes QoS policies as lower-case names (``keep_last``, ``reliable``...) b
 ``metadata.yaml`` (a YAML list) and in each MCAP channel's ``offered_qos_profiles`` metadata (the
 same list dumped to a YAML string). Older bags (version <= 8) use the rmw enum integers; both are
 read here and normalized to the names.
+
+A bag's YAML is read with ``safe_yaml.load`` (no aliases, bounded depth and size), and the
+fields the tools use are checked for their shape (:func:`check_bag_info`) before anything
+reads them, so a malformed ``metadata.yaml`` is refused with the field it gets wrong.
 """
 
 import pathlib
 
 import yaml
 
+from tire_shell_ros.bag import folder, limits, safe_yaml
 from tire_shell_ros.bag.errors import BagFormatError
+from tire_shell_ros.quoting import quote
 
 METADATA_VERSION = 9
-METADATA_FILE = 'metadata.yaml'
+METADATA_FILE = folder.METADATA_FILE
 ROS_DISTRO = 'jazzy'
 # RMW_DURATION_INFINITE as rosbag2 writes it: {sec: INT64_MAX // 1e9, nsec: INT64_MAX % 1e9}.
 INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
@@ -56,50 +62,77 @@ def _policy_name(value, names):
         return 'unknown'
     if isinstance(value, int):
         return names.get(value, 'unknown')
-    return str(value).lower()
+    if isinstance(value, str):
+        return value.lower()
+    raise ValueError(f'{quote(value)} is neither a policy name nor an rmw enum integer')
 
 
-def _duration(value):
+def _integer(value, name):
+    """Return an integer field of a QoS profile (an int, or a string or float holding one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ValueError(f'{name} {quote(value)} is not an integer')
+    try:
+        number = int(value)
+    except (ValueError, OverflowError):
+        raise ValueError(f'{name} {quote(value)} is not an integer') from None
+    if number < 0 or number >= 2 ** 64 or number != value and not isinstance(value, str):
+        raise ValueError(f'{name} {quote(value)} is not an integer from 0 to 2^64 - 1')
+    return number
+
+
+def _duration(value, name):
     if isinstance(value, dict):
-        return {'sec': int(value.get('sec', 0)), 'nsec': int(value.get('nsec', 0))}
+        return {'sec': _integer(value.get('sec', 0), f'{name}.sec'),
+                'nsec': _integer(value.get('nsec', 0), f'{name}.nsec')}
     return dict(INFINITE_DURATION)
 
 
-def parse_qos_profiles(value):
+def parse_qos_profiles(value, where='offered_qos_profiles'):
     """
     Normalize offered QoS profiles (YAML text or list, any rosbag2 version) to v9 dicts.
+
+    Parameters
+    ----------
+    value : str or list or None
+        The profiles as ``metadata.yaml`` or a channel's metadata give them.
+    where : str
+        Named in the error text (the file and topic).
 
     Raises
     ------
     BagFormatError
-        If the text is not YAML.
+        If the text is not YAML (or holds an alias), or a profile's field has the wrong type.
 
     """
-    if value in (None, '', []):
+    if value is None or (isinstance(value, (str, list)) and not value):
         return []
     if isinstance(value, str):
         try:
-            value = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            raise BagFormatError(f'offered_qos_profiles is not YAML: {exc}') from None
+            value = safe_yaml.load(value)
+        except safe_yaml.UnsafeYamlError as exc:
+            raise BagFormatError(f'{where}: offered_qos_profiles is not YAML: {exc}') from None
     if not isinstance(value, list):
         return []
     profiles = []
     for item in value:
         if not isinstance(item, dict):
             continue
-        profiles.append({
-            'history': _policy_name(item.get('history', 1), _HISTORY),
-            'depth': int(item.get('depth', 0)),
-            'reliability': _policy_name(item.get('reliability', 1), _RELIABILITY),
-            'durability': _policy_name(item.get('durability', 2), _DURABILITY),
-            'deadline': _duration(item.get('deadline')),
-            'lifespan': _duration(item.get('lifespan')),
-            'liveliness': _policy_name(item.get('liveliness', 1), _LIVELINESS),
-            'liveliness_lease_duration': _duration(item.get('liveliness_lease_duration')),
-            'avoid_ros_namespace_conventions': bool(
-                item.get('avoid_ros_namespace_conventions', False)),
-        })
+        try:
+            profiles.append({
+                'history': _policy_name(item.get('history', 1), _HISTORY),
+                'depth': _integer(item.get('depth', 0), 'depth'),
+                'reliability': _policy_name(item.get('reliability', 1), _RELIABILITY),
+                'durability': _policy_name(item.get('durability', 2), _DURABILITY),
+                'deadline': _duration(item.get('deadline'), 'deadline'),
+                'lifespan': _duration(item.get('lifespan'), 'lifespan'),
+                'liveliness': _policy_name(item.get('liveliness', 1), _LIVELINESS),
+                'liveliness_lease_duration': _duration(item.get('liveliness_lease_duration'),
+                                                       'liveliness_lease_duration'),
+                'avoid_ros_namespace_conventions': bool(
+                    item.get('avoid_ros_namespace_conventions', False)),
+            })
+        except ValueError as exc:
+            raise BagFormatError(f'{where}: offered_qos_profiles: {exc}') from None
     return profiles
 
 
@@ -186,35 +219,133 @@ def serialize_metadata(info):
 
 
 def write_metadata_yaml(bag_dir, info):
-    """Write ``metadata.yaml`` atomically (temporary file, then rename) into ``bag_dir``."""
-    path = pathlib.Path(bag_dir) / METADATA_FILE
-    tmp = path.with_name(METADATA_FILE + '.tmp')
-    text = _dump({'rosbag2_bagfile_information': info})
-    with open(tmp, 'w', encoding='utf-8') as stream:
-        stream.write(text)
-    tmp.replace(path)
-    return path
-
-
-def read_metadata_yaml(path):
     """
-    Read a ``metadata.yaml`` (any version) and return its inner mapping.
+    Write ``metadata.yaml`` into ``bag_dir`` as a new file (``folder.replace_file``).
+
+    A temporary name opened exclusively, without following links, synced, then renamed: a
+    link planted at either name is replaced, never written through.
+    """
+    path = pathlib.Path(bag_dir) / METADATA_FILE
+    text = _dump({'rosbag2_bagfile_information': info}).encode('utf-8')
+    return folder.replace_file(path, lambda stream: stream.write(text))
+
+
+def _check(condition, where, field, value, wanted):
+    if not condition:
+        raise BagFormatError(f'{where}: {field} must be {wanted}, not {quote(value)}')
+
+
+def _optional_string(mapping, key, where, field):
+    value = mapping.get(key)
+    _check(value is None or isinstance(value, str), where, field, value, 'a string')
+
+
+def check_bag_info(info, where):
+    """
+    Check the shape of the fields the tools read from ``rosbag2_bagfile_information``.
+
+    ``storage_identifier`` and ``ros_distro`` strings; ``relative_file_paths`` a list;
+    ``files`` a list of mappings with a ``path``; ``topics_with_message_count`` a list of
+    mappings whose ``topic_metadata`` is a mapping with string ``name``, ``type``,
+    ``serialization_format`` and ``type_description_hash`` and a list or YAML text of
+    ``offered_qos_profiles`` (each parsed), and an integer ``message_count``. Every field may
+    be absent; the file names themselves are checked by ``folder.member``.
+
+    Returns
+    -------
+    dict
+        ``info``, unchanged.
 
     Raises
     ------
     BagFormatError
-        If the file is not a rosbag2 metadata file.
+        Naming ``where`` and the first field of the wrong shape (its value quoted).
+
+    """
+    _check(isinstance(info, dict), where, 'rosbag2_bagfile_information', info, 'a mapping')
+    for key in ('storage_identifier', 'ros_distro'):
+        _optional_string(info, key, where, key)
+    paths = info.get('relative_file_paths')
+    _check(paths is None or isinstance(paths, list), where, 'relative_file_paths', paths,
+           'a list of file names')
+    files = info.get('files')
+    _check(files is None or isinstance(files, list), where, 'files', files, 'a list')
+    for i, entry in enumerate(files or []):
+        _check(isinstance(entry, dict) and 'path' in entry, where, f'files[{i}]', entry,
+               'a mapping with a path')
+    topics = info.get('topics_with_message_count')
+    _check(topics is None or isinstance(topics, list), where, 'topics_with_message_count',
+           topics, 'a list')
+    for i, item in enumerate(topics or []):
+        field = f'topics_with_message_count[{i}]'
+        _check(isinstance(item, dict), where, field, item, 'a mapping')
+        count = item.get('message_count')
+        _check(count is None or isinstance(count, int) and not isinstance(count, bool), where,
+               f'{field}.message_count', count, 'an integer')
+        tm = item.get('topic_metadata')
+        _check(tm is None or isinstance(tm, dict), where, f'{field}.topic_metadata', tm,
+               'a mapping')
+        for key in ('name', 'type', 'serialization_format', 'type_description_hash'):
+            _optional_string(tm or {}, key, where, f'{field}.topic_metadata.{key}')
+        qos = (tm or {}).get('offered_qos_profiles')
+        _check(qos is None or isinstance(qos, (list, str)), where,
+               f'{field}.topic_metadata.offered_qos_profiles', qos, 'a list or YAML text')
+        parse_qos_profiles(qos, where=f'{where}: {field}.topic_metadata')
+    return info
+
+
+def parse_bag_info(text, where):
+    """
+    Parse rosbag2 metadata YAML (a file's, or the in-file record's) and check its shape.
+
+    Returns
+    -------
+    dict
+        The inner ``rosbag2_bagfile_information`` mapping (the in-file record's text is that
+        mapping itself).
+
+    Raises
+    ------
+    BagFormatError
+        If the text is not YAML, holds aliases, is too deep or too long, or is not rosbag2's.
+
+    """
+    try:
+        data = safe_yaml.load(text, max_bytes=limits.MAX_METADATA_BYTES)
+    except safe_yaml.UnsafeYamlError as exc:
+        raise BagFormatError(f'{where}: not YAML: {exc}') from None
+    if isinstance(data, dict) and 'rosbag2_bagfile_information' in data:
+        data = data['rosbag2_bagfile_information']
+        if not isinstance(data, dict):
+            raise BagFormatError(f'{where}: no rosbag2_bagfile_information mapping')
+    elif not isinstance(data, dict):
+        raise BagFormatError(f'{where}: no rosbag2_bagfile_information mapping')
+    return check_bag_info(data, where)
+
+
+def read_metadata_yaml(path):
+    """
+    Read a ``metadata.yaml`` (any version) and return its inner mapping, shape checked.
+
+    At most ``limits.MAX_METADATA_BYTES`` are read; the file must not be a link that leaves
+    its folder (checked by the caller, ``folder.member``).
+
+    Raises
+    ------
+    BagFormatError
+        If the file is not a rosbag2 metadata file (see :func:`parse_bag_info`).
 
     """
     path = pathlib.Path(path)
     try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
+        with open(path, 'rb') as stream:
+            text = stream.read(limits.MAX_METADATA_BYTES + 1)
     except OSError as exc:
-        raise BagFormatError(f'{path}: cannot read: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise BagFormatError(f'{path}: not YAML: {exc}') from None
-    if not isinstance(data, dict) or not isinstance(
-            data.get('rosbag2_bagfile_information'), dict):
-        raise BagFormatError(f'{path}: no rosbag2_bagfile_information mapping')
-    return data['rosbag2_bagfile_information']
+        raise BagFormatError(f'{path}: cannot read: {exc.strerror or exc}') from None
+    return parse_bag_info(text, path)
+
+
+def file_names(info):
+    """Return the file names a checked bag info lists (its paths, else its files')."""
+    return list(info.get('relative_file_paths') or [
+        entry['path'] for entry in info.get('files') or []])

@@ -18,11 +18,11 @@ from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
 
-from tire_shell_ros.bag import metadata as md
+from tire_shell_ros.bag import folder, limits, metadata as md
 from tire_shell_ros.bag.errors import BagError, BagFormatError
 from tire_shell_ros.bag.mcap_format import FileScan
+from tire_shell_ros.quoting import quote
 
 # Topics to read: one name, several, or None for all.
 Topics = str | Iterable[str] | None
@@ -56,15 +56,15 @@ class TopicInfo:
         self.schema_text = schema_text
         self.schema_encoding = schema_encoding
 
-    def complete_from(self, topic_metadata: dict[str, Any]) -> None:
+    def complete_from(self, topic_metadata: dict[str, Any], where: str = 'metadata') -> None:
         """Fill type, QoS and type hash the channel left empty from ``metadata.yaml``'s entry."""
         if not self.offered_qos_profiles:
             self.offered_qos_profiles = md.parse_qos_profiles(
-                topic_metadata.get('offered_qos_profiles'))
+                topic_metadata.get('offered_qos_profiles'), where=where)
         if not self.type_description_hash:
             self.type_description_hash = topic_metadata.get('type_description_hash', '') or ''
         if not self.msg_type:
-            self.msg_type = topic_metadata.get('type', '')
+            self.msg_type = topic_metadata.get('type') or ''
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict (JSON friendly)."""
@@ -81,20 +81,76 @@ def mcap_files(folder: str | os.PathLike[str]) -> list[pathlib.Path]:
         int(t) if t.isdigit() else t for t in re.split(r'(\d+)', path.name)])
 
 
+def folder_files(path: str | os.PathLike[str]) -> list[pathlib.Path]:
+    """
+    Return the ``*.mcap`` files of a bag folder, each checked to stay inside it.
+
+    Raises
+    ------
+    BagPathError
+        If one is a link that leaves the folder, or not a regular file.
+
+    """
+    files = []
+    for candidate in mcap_files(path):
+        try:
+            files.append(folder.check_inside(path, candidate, path))
+        except FileNotFoundError:
+            continue                      # a dangling link: not a file of this bag
+    return files
+
+
 def channel_topics(scan: FileScan) -> dict[int, TopicInfo]:
     """
     Return a :class:`TopicInfo` per channel id of one file (no message count yet).
 
     rosbag2 keeps a topic's offered QoS profiles and type hash in its channel's metadata.
+
+    Raises
+    ------
+    BagFormatError
+        If a channel's QoS profile text is not YAML or has a field of the wrong type.
+
     """
     topics = {}
     for channel_id, (topic, encoding, schema_id, mapping) in scan.channels.items():
         name, schema_encoding, text = scan.schemas.get(schema_id, ('', '', ''))
         info = TopicInfo(topic, name, encoding, schema_encoding, text)
-        info.offered_qos_profiles = md.parse_qos_profiles(mapping.get('offered_qos_profiles', ''))
+        info.offered_qos_profiles = md.parse_qos_profiles(
+            mapping.get('offered_qos_profiles', ''), where=f'{scan.path}: topic {quote(topic)}')
         info.type_description_hash = mapping.get('topic_type_hash', '')
         topics[channel_id] = info
     return topics
+
+
+def listed_files(path: pathlib.Path, meta_path: pathlib.Path,
+                 info: dict[str, Any]) -> list[pathlib.Path]:
+    """
+    Return the files ``metadata.yaml`` lists, each checked to be a file inside ``path``.
+
+    Older rosbag2 versions listed ``<bag>/<file>``; a listed path that is not there is looked
+    for by its last part.
+
+    Raises
+    ------
+    BagPathError
+        If a listed name is not a string, is absolute, has ``..`` or leaves through a link.
+    BagFormatError
+        If a listed file is missing.
+
+    """
+    files = []
+    for name in md.file_names(info):
+        try:
+            files.append(folder.member(path, name, meta_path))
+            continue
+        except FileNotFoundError:
+            pass
+        try:
+            files.append(folder.member(path, pathlib.PurePosixPath(name).name, meta_path))
+        except FileNotFoundError:
+            raise BagFormatError(f'{meta_path}: lists {quote(name)}, which is missing') from None
+    return files
 
 
 def resolve_bag_files(
@@ -102,10 +158,14 @@ def resolve_bag_files(
     """
     Return (files, metadata.yaml mapping or None) for a bag folder or a ``.mcap`` file.
 
+    Every file of a folder is checked to stay inside it (``bag.folder``) before any is read.
+
     Raises
     ------
+    BagPathError
+        If ``metadata.yaml`` or a file the bag names leaves the folder.
     BagFormatError
-        If the path is not a bag.
+        If the path is not a bag, or its ``metadata.yaml`` is malformed.
 
     """
     path = pathlib.Path(path)
@@ -116,26 +176,25 @@ def resolve_bag_files(
     if not path.is_dir():
         raise BagFormatError(f'{path}: no such bag (neither a folder nor an .mcap file)')
     meta_path = path / md.METADATA_FILE
-    if meta_path.is_file():
+    if os.path.lexists(meta_path):
+        try:
+            folder.check_inside(path, meta_path, path)
+        except FileNotFoundError:
+            raise BagFormatError(f'{meta_path}: a link to nothing') from None
         info = md.read_metadata_yaml(meta_path)
         storage = info.get('storage_identifier', 'mcap')
         if storage and storage != 'mcap':
-            raise BagFormatError(f'{meta_path}: storage {storage!r} is not supported (mcap only)')
-        names = info.get('relative_file_paths') or [f['path'] for f in info.get('files') or []]
-        files = []
-        for name in names:
-            candidate = path / name
-            if not candidate.is_file() and (path / pathlib.Path(name).name).is_file():
-                candidate = path / pathlib.Path(name).name
-            if not candidate.is_file():
-                raise BagFormatError(f'{meta_path}: lists {name}, which is missing')
-            files.append(candidate)
+            raise BagFormatError(f'{meta_path}: storage {quote(storage)} is not supported '
+                                 '(mcap only)')
+        files = listed_files(path, meta_path, info)
+        found = folder_files(path)
         if files:
             return files, info
-    files = mcap_files(path)
-    if not files:
+    else:
+        found = folder_files(path)
+    if not found:
         raise BagFormatError(f'{path}: no metadata.yaml and no .mcap files')
-    return files, None
+    return found, None
 
 
 class BagReader:
@@ -145,7 +204,11 @@ class BagReader:
     Parameters
     ----------
     path : str or path-like
-        A bag folder (with or without ``metadata.yaml``) or one ``.mcap`` file.
+        A bag folder (with or without ``metadata.yaml``) or one ``.mcap`` file. Every file a
+        folder names must stay inside it (``bag.folder``), or the bag is refused before any
+        file is opened.
+    max_chunk_bytes : int
+        Refuse a chunk whose uncompressed size is over this [bytes] (``limits``).
 
     Attributes
     ----------
@@ -159,38 +222,42 @@ class BagReader:
 
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *,
+                 max_chunk_bytes: int = limits.MAX_CHUNK_BYTES) -> None:
         self.path = pathlib.Path(path)
-        files, self.metadata = resolve_bag_files(self.path)
         self._scans: list[FileScan] = []
+        files, self.metadata = resolve_bag_files(self.path)
+        self._meta_where = str(self.path / md.METADATA_FILE)
         try:
             for i, file_path in enumerate(files):
-                self._scans.append(FileScan(file_path, i))
+                self._scans.append(FileScan(file_path, i, max_chunk_bytes=max_chunk_bytes))
+            self.files = [s.path for s in self._scans]
+            self.unfinished = [s.path for s in self._scans if not s.finished]
+            if self.metadata is None:
+                self.metadata = self._embedded_metadata()
+            self._build_topics()
         except BagError:
             self.close()
             raise
-        self.files = [s.path for s in self._scans]
-        self.unfinished = [s.path for s in self._scans if not s.finished]
-        if self.metadata is None:
-            self.metadata = self._embedded_metadata()
-        self._build_topics()
 
     def _embedded_metadata(self):
         for scan in reversed(self._scans):
             text = scan.metadata.get('rosbag2', {}).get('serialized_metadata')
             if text:
+                where = f'{scan.path} (rosbag2 metadata record)'
                 try:
-                    data = yaml.safe_load(text)
-                except Exception:  # noqa: BLE001 - a bad embedded record is only advisory
+                    data = md.parse_bag_info(text, where)
+                except BagFormatError:  # a bad embedded record is only advisory
                     continue
-                if isinstance(data, dict):
-                    return data
+                self._meta_where = where
+                return data
         return None
 
     def _build_topics(self) -> None:
         self.topics: dict[str, TopicInfo] = {}
         self._channel_topic: dict[tuple[int, int], str] = {}  # (file index, channel id) -> topic
         meta_topics = {}
+        # metadata.check_bag_info has checked the shape of every field read here.
         for item in (self.metadata or {}).get('topics_with_message_count') or []:
             tm = item.get('topic_metadata') or {}
             if tm.get('name'):
@@ -200,15 +267,15 @@ class BagReader:
                 topic = info.name
                 if topic not in self.topics:
                     if topic in meta_topics:
-                        info.complete_from(meta_topics[topic])
+                        info.complete_from(meta_topics[topic], self._meta_where)
                     self.topics[topic] = info
                 self._channel_topic[(scan.index, channel_id)] = topic
         # Topics listed in metadata.yaml with no channel (rosbag2 lists subscribed topics
         # that never got a message) are kept, with zero messages.
         for topic, tm in meta_topics.items():
             if topic not in self.topics:
-                info = TopicInfo(topic, '', tm.get('serialization_format', 'cdr'), '', '')
-                info.complete_from(tm)
+                info = TopicInfo(topic, '', tm.get('serialization_format') or 'cdr', '', '')
+                info.complete_from(tm, self._meta_where)
                 self.topics[topic] = info
         starts, ends = [], []
         for scan in self._scans:

@@ -29,7 +29,7 @@ import zlib
 import numpy as np
 from numpy.typing import ArrayLike
 
-from tire_shell_ros.bag import mcap_format as fmt, metadata as md
+from tire_shell_ros.bag import folder, mcap_format as fmt, metadata as md
 from tire_shell_ros.bag.errors import BagError, BagExistsError, BagWriteError
 from tire_shell_ros.bag.schemas import (
     normalize_type_name,
@@ -81,7 +81,9 @@ class BagWriter:
     ----------
     bag_dir : str or path-like
         Output folder; refused if it exists, unless ``overwrite`` (then its ``*.mcap`` and
-        ``metadata.yaml`` are removed, other files kept).
+        ``metadata.yaml`` are removed, other files kept; a link at ``bag_dir`` is replaced by
+        a new folder, and links in it are removed as links: what they point to is never
+        touched). Every file is created new (``bag.folder``).
     compression : {'zstd', 'lz4', 'none'}
         Chunk compression.
     chunk_size : int
@@ -133,15 +135,13 @@ class BagWriter:
     # -- folder and file life cycle ---------------------------------------------------------
 
     def _prepare_folder(self, overwrite):
-        if self.path.exists():
+        if os.path.lexists(self.path):
             if not overwrite:
                 raise BagExistsError(
                     f'{self.path}: output bag exists; choose another name or allow overwrite')
-            if not self.path.is_dir():
-                raise BagExistsError(f'{self.path}: exists and is not a folder')
-            for old in list(self.path.glob('*.mcap')) + [self.path / md.METADATA_FILE]:
-                if old.exists():
-                    old.unlink()
+            # The folder's own bag files go, or a link standing at its name: never what a
+            # link points to (bag.folder).
+            folder.clear_bag_folder(self.path)
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -156,7 +156,8 @@ class BagWriter:
         name = f'{self.path.name}_{len(self._files)}.mcap'
         self._files.append({'path': name, 'start_ns': 0, 'end_ns': 0, 'message_count': 0})
         try:
-            self._fd = open(self.path / name, 'xb', buffering=0)
+            # A new file, never one a link at this name points to.
+            self._fd = folder.open_new(self.path / name)
         except OSError as exc:
             self._files.pop()   # metadata.yaml must not list a file that is not there
             self._error = f'{self.path / name}: cannot create: {exc.strerror}'
