@@ -13,11 +13,19 @@ cost per message is one copy into the server's queue whatever the message type, 
 client receives are bit-identical to what the publisher sent (no float formatting, NaN survives).
 
 Parameters (read-only, set at start-up with ``--ros-args -p name:=value``): ``port``, ``host``,
-``topics``, ``discovery_period``, ``qos_depth``; see the README (Live monitoring).
+``topics``, ``discovery_period``, ``qos_depth``; see docs/monitor.md.
+
+What a client can cost (issue 17): at most ``CLIENT_BACKLOG_MESSAGES`` queued messages (the
+SDK's per-client queue), never a stop: a client that does not take the server's Close within
+``STOP_GRACE_S`` has its connection reset (``drop_connections``).
 """
 
 import functools
+import os
+import socket
+import struct
 import sys
+import threading
 
 import foxglove
 from foxglove import Channel, Context, Schema
@@ -38,6 +46,16 @@ TIRE_TOPIC_BASENAMES = frozenset((
     'tire_wrench', 'patch_edges', 'tire_state', 'wheel_speed', 'deflection', 'inflation_pressure',
 ))
 DIAGNOSTICS_TOPIC = '/diagnostics'
+
+# Messages the SDK queues per client (its ``message_backlog_size``; 1024 is also its default,
+# set here so the bound is ours). A full data queue drops that client's oldest message; a full
+# control queue (advertisements, status replies) disconnects the client.
+CLIENT_BACKLOG_MESSAGES = 1024
+# How long the server's stop may wait for its clients to take the Close frame [s]. A healthy
+# client takes it at once; one that stopped reading never does, and foxglove-sdk 0.30.3 waits
+# for it without a timeout (the client task awaits the Close's send on a full socket, and
+# ``WebSocketServer.stop`` awaits every client task): past this, such connections are reset.
+STOP_GRACE_S = 0.25
 
 
 class MonitorError(Exception):
@@ -101,7 +119,8 @@ class TireMonitor(Node):
         self._skipped = set()    # topics reported once as unusable
         try:
             self._server = foxglove.start_server(
-                name=SERVER_NAME, host=self.host, port=self.port, context=self._fox_context)
+                name=SERVER_NAME, host=self.host, port=self.port, context=self._fox_context,
+                message_backlog_size=CLIENT_BACKLOG_MESSAGES)
         except RuntimeError as err:
             raise MonitorError(
                 f'cannot serve on host {self.host!r} port {self.port} (parameters host, port): '
@@ -164,17 +183,104 @@ class TireMonitor(Node):
         self._topic_counts[topic] += 1
 
     def close(self):
-        """Stop the WebSocket server (idempotent); clients see the connection close."""
+        """
+        Stop the WebSocket server (idempotent), within about twice ``STOP_GRACE_S``.
+
+        Clients see the connection close; one that does not take the Close in time (it stopped
+        reading its socket, or never finished its handshake) sees it reset instead.
+        """
         server, self._server = getattr(self, '_server', None), None
-        if server is not None:
-            server.stop()
-            counts = ', '.join(f'{t}: {n}' for t, n in sorted(self._topic_counts.items()))
-            self.get_logger().info(f'server stopped; messages forwarded: {{{counts}}}')
+        if server is None:
+            return
+        stopped, dropped = stop_server(server, self.port, STOP_GRACE_S)
+        if dropped:
+            self.get_logger().warning(
+                f'{dropped} client connection(s) did not take the close within {STOP_GRACE_S} s '
+                '(not reading their socket, or no handshake): reset')
+        if not stopped:
+            self.get_logger().error(
+                f'the server still waits for its clients {2 * STOP_GRACE_S} s after the stop; '
+                'exiting without it')
+        counts = ', '.join(f'{t}: {n}' for t, n in sorted(self._topic_counts.items()))
+        self.get_logger().info(f'server stopped; messages forwarded: {{{counts}}}')
 
     def destroy_node(self):
         """Stop the server, then destroy the node."""
         self.close()
         return super().destroy_node()
+
+
+def stop_server(server, port, grace_s):
+    """
+    Stop a foxglove-sdk WebSocket server without waiting on a client that does not drain.
+
+    ``server.stop()`` runs in a thread of its own; if it has not returned after ``grace_s``,
+    the connections still open on ``port`` are reset (``drop_connections``), which ends the
+    SDK's client tasks, and it gets ``grace_s`` more.
+
+    Parameters
+    ----------
+    server : foxglove.WebSocketServer
+        A running server; nothing else may use it from here on.
+    port : int
+        Its TCP port.
+    grace_s : float
+        Each of the two waits [s].
+
+    Returns
+    -------
+    stopped : bool
+        Whether ``stop()`` returned (False: its thread, a daemon, is left behind).
+    dropped : int
+        Connections reset.
+
+    """
+    stopper = threading.Thread(target=server.stop, name='foxglove-stop', daemon=True)
+    stopper.start()
+    stopper.join(grace_s)
+    if not stopper.is_alive():
+        return True, 0
+    dropped = drop_connections(port)
+    stopper.join(grace_s)
+    return not stopper.is_alive(), dropped
+
+
+def drop_connections(port):
+    """
+    Reset every TCP connection of this process whose local port is ``port``; return how many.
+
+    foxglove-sdk has no call that drops a client, so the sockets are found among the process's
+    file descriptors (Linux ``/proc/self/fd``): a connected stream socket with local port
+    ``port`` is one the server accepted (the listener has no peer and is left alone). Each is
+    shut down, which fails the SDK's pending send at once, with ``SO_LINGER`` 0 so that its
+    close sends a reset and discards what the client never read. Elsewhere than Linux
+    nothing is found (0).
+    """
+    try:
+        names = os.listdir('/proc/self/fd')
+    except OSError:
+        return 0
+    dropped = 0
+    for name in names:
+        try:
+            if not os.readlink(f'/proc/self/fd/{name}').startswith('socket:'):
+                continue
+            sock = socket.socket(fileno=os.dup(int(name)))
+        except (OSError, ValueError):
+            continue  # closed meanwhile, or not a descriptor
+        with sock:  # closes the duplicate only; the SDK's descriptor stays its own
+            try:
+                if (sock.family not in (socket.AF_INET, socket.AF_INET6)
+                        or sock.type != socket.SOCK_STREAM
+                        or sock.getsockname()[1] != port):
+                    continue
+                sock.getpeername()  # the listener has none: OSError
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack('ii', 1, 0))
+                sock.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                continue
+            dropped += 1
+    return dropped
 
 
 def main(args=None):
