@@ -133,14 +133,16 @@ def test_deflection_for_load_never_raises_and_flags_every_nan(table, load, omega
 
 # ------------------------------------------------------------------------------------- node
 class Collector:
-    """Stands in for an rclpy publisher: keeps each message as its CDR round trip."""
+    """Stands in for an rclpy publisher: keeps each message as what goes on the wire, decoded."""
 
     def __init__(self, msg_type):
         self.msg_type = msg_type
         self.messages = []
 
     def publish(self, msg):
-        self.messages.append(deserialize_message(serialize_message(msg), self.msg_type))
+        # The node publishes its outputs as CDR bytes, /diagnostics as a message object.
+        data = msg if isinstance(msg, bytes) else serialize_message(msg)
+        self.messages.append(deserialize_message(data, self.msg_type))
 
     def get_subscription_count(self):
         return 1

@@ -101,8 +101,11 @@ class _Collector:
         self.messages = []
 
     def publish(self, msg):
-        # repr: every field, and NaN equal to NaN; for /diagnostics the statuses (its header
-        # has the wall clock's time).
+        # Outputs go out as CDR bytes: kept as they are. For /diagnostics (a message object),
+        # repr of the statuses: every field, NaN equal to NaN (its header has the wall clock).
+        if isinstance(msg, bytes):
+            self.messages.append(msg)
+            return
         back = deserialize_message(serialize_message(msg), type(msg))
         self.messages.append(repr(back.status if isinstance(back, DiagnosticArray) else back))
 

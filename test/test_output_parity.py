@@ -7,7 +7,7 @@ second of its own and ends with one wheel-speed message, so the node's status ri
 message and ``tire-shell process``'s status for that second describe the same input. The
 recorded bag then goes through ``process_bag``, and the test asserts:
 
-- the same outputs, value for value, with the same log times and stamps;
+- the same outputs, byte for byte, with the same log times and stamps;
 - the same level for every step, each bad-input case of the README's table included, and the
   level ``output_policy.CONDITIONS`` gives the condition the step is built to raise;
 - the same status name.
@@ -183,6 +183,13 @@ def _offline_levels(bag):
     return out
 
 
+def _raw(bag, topic):
+    """Return [(log time, CDR bytes)] of ``topic`` in ``bag``."""
+    with BagReader(bag) as reader:
+        times, datas = reader.read_topics([topic])[topic]
+    return [(int(t), bytes(d)) for t, d in zip(times, datas)]
+
+
 def _outputs(bag):
     """Return the wheel's outputs: log times and decoded values of its three output topics."""
     topics = [f'{NS}/tire_wrench', f'{NS}/patch_edges', f'{NS}/tire_state']
@@ -220,8 +227,10 @@ def test_live_and_offline_agree_on_outputs_levels_and_names(mode, steps):
     process_bag(live.bag, offline, table, ProcessOptions(
         stale_timeout=STALE_TIMEOUT_S, frame_id='wheel', wheel_joint=JOINT))
 
-    # The same outputs, value for value (exact floats), at the same log times. (Not byte for
-    # byte: rclpy's serializer leaves CDR padding bytes unset, the offline encoder zeroes them.)
+    # The same outputs, byte for byte (both are encoded from bag.tire_messages' templates),
+    # at the same log times, and so value for value.
+    for topic in (f'{NS}/tire_wrench', f'{NS}/patch_edges', f'{NS}/tire_state'):
+        assert _raw(offline, topic) == _raw(live.bag, topic), topic
     live_times, live_values, live_frames = _outputs(live.bag)
     offline_times, offline_values, offline_frames = _outputs(offline)
     assert len(live_times[f'{NS}/tire_state']), 'the sequence published nothing'

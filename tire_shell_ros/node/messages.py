@@ -14,26 +14,27 @@ For a wheel turning backwards (flag REVERSED_ROTATION; the table solves |Ω|) bo
 drag and moment still oppose the motion.
 
 ``patch_edges`` and ``tire_state`` are ``std_msgs/Float64MultiArray`` with one labeled dimension
-(size 1, stride 1) per field of ``outputs.PATCH_FIELDS`` / ``outputs.STATE_FIELDS``, the same
-layout the offline ``tire-shell process`` writes (``bag.tire_messages.multiarray_layout``).
+(size 1, stride 1) per field of ``outputs.PATCH_FIELDS`` / ``outputs.STATE_FIELDS``.
+
+Each output is serialized once, into CDR bytes from the same templates offline processing
+uses (``bag.tire_messages``), and those bytes are published (rclpy's ``publish`` takes
+``bytes``) and recorded: rclpy's conversion of a message object costs more than the rest of
+the output, and live and offline bags hold the same bytes (padding included).
 """
 
 import math
+import struct
 
-from geometry_msgs.msg import WrenchStamped
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
-
+from tire_shell_ros.bag.tire_messages import multiarray_layout, wrench_stamped_layout
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.outputs import PATCH_FIELDS, REQUIRED_FINITE, STATE_FIELDS
 
 _REVERSED = int(Flag.REVERSED_ROTATION)
-
-
-def labeled_layout(fields):
-    """Return a ``MultiArrayLayout`` with one dimension (size 1, stride 1) per field label."""
-    return MultiArrayLayout(
-        dim=[MultiArrayDimension(label=name, size=1, stride=1) for name in fields],
-        data_offset=0)
+_STAMP = struct.Struct('<iI')
+_WRENCH = struct.Struct('<6d')
+_PATCH = struct.Struct(f'<{len(PATCH_FIELDS)}d')
+_STATE = struct.Struct(f'<{len(STATE_FIELDS)}d')
+_STATE_VALUES = STATE_FIELDS[:-1]
 
 
 def rotation_sign(result):
@@ -46,29 +47,12 @@ def missing_fields(result):
     return [name for name in REQUIRED_FINITE if not math.isfinite(result[name])]
 
 
-def state_values(result, extra_flags=0):
-    """Return ``tire_state`` data in ``STATE_FIELDS`` order (flags OR ``extra_flags``)."""
-    values = [float(result[name]) for name in _STATE_VALUES]
-    values.append(float(int(result['flags']) | int(extra_flags)))
-    return values
-
-
-def patch_values(result):
-    """Return ``patch_edges`` data in ``PATCH_FIELDS`` order."""
-    return [float(result[name]) for name in PATCH_FIELDS]
-
-
-_STATE_VALUES = STATE_FIELDS[:-1]
-
-
 class OutputMessages:
     """
-    The three output messages of one wheel, built once and refilled for every output.
+    The three output messages of one wheel as CDR bytes, refilled for every output.
 
-    rclpy serializes a message when it is published, so reusing the objects is safe and
-    spares rebuilding the labeled layouts at 1 kHz. The wrench is filled for every output;
-    the two arrays only when someone needs them (``fill_arrays``: subscribed or recording),
-    since converting their 18 numpy scalars is most of the filling.
+    The wrench is filled for every output; the two arrays only when someone needs them
+    (``fill_arrays``: subscribed or recording).
 
     Parameters
     ----------
@@ -78,51 +62,43 @@ class OutputMessages:
     """
 
     def __init__(self, frame_id):
-        self.wrench = WrenchStamped()
-        self.wrench.header.frame_id = frame_id
-        self._stamp = self.wrench.header.stamp
-        self._force = self.wrench.wrench.force
-        self._torque = self.wrench.wrench.torque
-        self.patch_edges = Float64MultiArray(layout=labeled_layout(PATCH_FIELDS))
-        self.tire_state = Float64MultiArray(layout=labeled_layout(STATE_FIELDS))
+        self.set_frame_id(frame_id)
+        template, self._patch_at = multiarray_layout(PATCH_FIELDS)
+        self._patch = bytearray(template)
+        template, self._state_at = multiarray_layout(STATE_FIELDS)
+        self._state = bytearray(template)
 
     def set_frame_id(self, frame_id):
         """Change the wrench's frame id (parameter ``frame_id`` changed)."""
-        self.wrench.header.frame_id = frame_id
+        template, self._stamp_at, self._values_at = wrench_stamped_layout(frame_id)
+        self._wrench = bytearray(template)
 
-    def fill(self, result, stamp, extra_flags=0):
-        """
-        Fill every message from a lookup ``result`` with header ``stamp``.
+    @property
+    def wrench(self):
+        """``tire_wrench`` (geometry_msgs/WrenchStamped), CDR bytes."""
+        return bytes(self._wrench)
 
-        Parameters
-        ----------
-        result : dict
-            ``TireTable.lookup`` output for one point; every ``REQUIRED_FINITE`` field finite.
-        stamp : builtin_interfaces.msg.Time
-            Output stamp (the input's, or the node clock's).
-        extra_flags : int
-            Node-level flags (e.g. STALE_INPUT) added to the lookup's.
+    @property
+    def patch_edges(self):
+        """``patch_edges`` (std_msgs/Float64MultiArray), CDR bytes."""
+        return bytes(self._patch)
 
-        """
-        self.fill_wrench(result, stamp.sec, stamp.nanosec)
-        self.fill_arrays(result, extra_flags)
+    @property
+    def tire_state(self):
+        """``tire_state`` (std_msgs/Float64MultiArray), CDR bytes."""
+        return bytes(self._state)
 
     def fill_wrench(self, result, sec, nanosec):
         """Fill ``tire_wrench`` from ``result``, stamped ``sec``, ``nanosec``."""
-        stamp = self._stamp
-        stamp.sec = sec
-        stamp.nanosec = nanosec
-        force = self._force
-        torque = self._torque
-        if int(result['flags']) & _REVERSED:
-            force.x = float(result['drag_N'])
-            torque.y = float(result['moment_Nm'])
-        else:
-            force.x = -float(result['drag_N'])
-            torque.y = -float(result['moment_Nm'])
-        force.z = float(result['load_N'])
+        _STAMP.pack_into(self._wrench, self._stamp_at, sec, nanosec)
+        sign = -1.0 if int(result['flags']) & _REVERSED else 1.0
+        _WRENCH.pack_into(self._wrench, self._values_at, -sign * float(result['drag_N']), 0.0,
+                          float(result['load_N']), 0.0, -sign * float(result['moment_Nm']), 0.0)
 
     def fill_arrays(self, result, extra_flags=0):
         """Fill ``patch_edges`` and ``tire_state`` from ``result`` (flags OR ``extra_flags``)."""
-        self.patch_edges.data = patch_values(result)
-        self.tire_state.data = state_values(result, extra_flags)
+        _PATCH.pack_into(self._patch, self._patch_at,
+                         *[float(result[name]) for name in PATCH_FIELDS])
+        _STATE.pack_into(self._state, self._state_at,
+                         *[float(result[name]) for name in _STATE_VALUES],
+                         float(int(result['flags']) | int(extra_flags)))

@@ -9,8 +9,6 @@ recording, not the node: ``error`` says why and the node reports it in its diagn
 import datetime
 import pathlib
 
-from rclpy.serialization import serialize_message
-
 from tire_shell_ros.bag import BagError, BagWriter
 
 
@@ -48,12 +46,6 @@ def unique_bag_path(requested, namespace=''):
     return candidate
 
 
-def ros_type_name(msg):
-    """Return ``pkg/msg/Type`` of an rclpy message instance."""
-    cls = type(msg)
-    return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
-
-
 class Recorder:
     """
     Write serialized messages of any topic to one bag; topics register on first use.
@@ -84,16 +76,11 @@ class Recorder:
         """Tell whether messages are still being written."""
         return self._writer is not None and self.error is None
 
-    def write(self, topic, msg, log_time_ns):
-        """Serialize and append ``msg`` on ``topic`` at ``log_time_ns`` [ns]; never raises."""
-        if self.active:
-            self.write_serialized(topic, ros_type_name(msg), serialize_message(msg), log_time_ns)
-
     def write_serialized(self, topic, type_name, data, log_time_ns):
         """
         Append CDR bytes ``data`` of type ``type_name`` on ``topic``; never raises.
 
-        What the node received, byte for byte (its inputs come in serialized).
+        What the node received or published, byte for byte (it works on CDR bytes only).
         """
         if not self.active:
             return

@@ -33,7 +33,7 @@ from tire_shell_ros.bag import cdr_scan
 from tire_shell_ros.model.flags import Flag, flag_names
 from tire_shell_ros.node import diagnostics, inputs, parameters
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
-from tire_shell_ros.node.recorder import Recorder, ros_type_name, unique_bag_path
+from tire_shell_ros.node.recorder import Recorder, unique_bag_path
 from tire_shell_ros.node.runner import run_nodes, StartupError
 from tire_shell_ros.node.table_slot import TableLoadError, TableSlot
 
@@ -43,6 +43,8 @@ _MODEL_WARN_FLAGS = int(policy.MODEL_WARN_FLAGS)
 # The fastest a change of state re-publishes /diagnostics [s]; the timer catches the rest.
 _MIN_CHANGE_INTERVAL_S = 0.1
 _FLOAT64_TYPE = 'std_msgs/msg/Float64'
+_WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
+_MULTIARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 _JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 
 
@@ -264,18 +266,12 @@ class TireShellNode(Node):
             else:
                 self.get_logger().info(f'recorded {recorder.count} messages to {recorder.path}')
 
-    def _record(self, topic, msg, now_ns):
-        self._record_cdr(topic, ros_type_name(msg), msg, now_ns)
-
-    def _record_cdr(self, topic, type_name, data, now_ns):
-        """Record ``data`` (CDR bytes, or a message object to serialize) on ``topic``."""
+    def _record(self, topic, type_name, data, now_ns):
+        """Record ``data`` (CDR bytes of a ``type_name`` message) on ``topic``."""
         recorder = self.recorder
         if recorder is None:
             return
-        if isinstance(data, bytes):
-            recorder.write_serialized(topic, type_name, data, now_ns)
-        else:
-            recorder.write(topic, data, now_ns)
+        recorder.write_serialized(topic, type_name, data, now_ns)
         if recorder.error is not None and self.health.level_of('recording') == policy.OK:
             self.health.set('recording', policy.level_of('recording_failed'),
                             f'recording to {recorder.path} failed: {recorder.error}; outputs '
@@ -291,7 +287,7 @@ class TireShellNode(Node):
         """Take a wheel speed Ω [rad/s] (std_msgs/Float64, CDR); publish in mode on_input."""
         now_ns = self._now_ns()
         if self.recorder is not None:
-            self._record_cdr(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
+            self._record(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
         value = inputs.read_float64(data)
         if value is None:
             self._take_malformed('wheel_speed', 'Float64', now_ns, inputs.float64_problem(data))
@@ -303,7 +299,7 @@ class TireShellNode(Node):
         """Take the wheel joint's velocity [rad/s] from a JointState (CDR), keeping its stamp."""
         now_ns = self._now_ns()
         if self.recorder is not None:
-            self._record_cdr(self.topics['wheel_speed'], _JOINT_STATE_TYPE, data, now_ns)
+            self._record(self.topics['wheel_speed'], _JOINT_STATE_TYPE, data, now_ns)
         status, sec, nanosec, velocity, at = cdr_scan.scan_joint_state(data, self._joint_key)
         if status == cdr_scan.FOUND:
             self._take_speed(velocity, now_ns, (sec, nanosec) if sec or nanosec else None)
@@ -360,7 +356,7 @@ class TireShellNode(Node):
         """Take a deflection H [m] (std_msgs/Float64, CDR, compression positive)."""
         now_ns = self._now_ns()
         if self.recorder is not None:
-            self._record_cdr(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
+            self._record(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
         value = inputs.read_float64(data)
         if value is None:
             self._take_malformed('deflection', 'Float64', now_ns, inputs.float64_problem(data))
@@ -372,7 +368,7 @@ class TireShellNode(Node):
         """Take an inflation pressure p0 [Pa] (CDR); it replaces the parameter while fresh."""
         now_ns = self._now_ns()
         if self.recorder is not None:
-            self._record_cdr(self.topics['inflation_pressure'], _FLOAT64_TYPE, data, now_ns)
+            self._record(self.topics['inflation_pressure'], _FLOAT64_TYPE, data, now_ns)
         value = inputs.read_float64(data)
         if value is None:
             self._take_malformed('inflation_pressure', 'Float64', now_ns,
@@ -476,24 +472,27 @@ class TireShellNode(Node):
         sec, nanosec = stamp if stamp is not None else divmod(now_ns, 1_000_000_000)
         outputs = self.outputs
         outputs.fill_wrench(result, sec, nanosec)
-        # An output nobody subscribes to is not serialized (counts refresh at 10 Hz).
+        wrench_cdr = outputs.wrench
+        # An output nobody subscribes to is not filled (counts refresh at 10 Hz); each one is
+        # serialized once, and the same bytes are published and recorded.
         wrench, patch, state = self._subscribed
         recorder = self.recorder
         if patch or state or recorder is not None:
             outputs.fill_arrays(result, extra)
+            patch_cdr, state_cdr = outputs.patch_edges, outputs.tire_state
         if wrench:
-            self.wrench_pub.publish(outputs.wrench)
+            self.wrench_pub.publish(wrench_cdr)
         if patch:
-            self.patch_pub.publish(outputs.patch_edges)
+            self.patch_pub.publish(patch_cdr)
         if state:
-            self.state_pub.publish(outputs.tire_state)
+            self.state_pub.publish(state_cdr)
         self.published += 1
         self.last_result = result
         if recorder is not None:
             topics = self.topics
-            self._record(topics['tire_wrench'], outputs.wrench, now_ns)
-            self._record(topics['patch_edges'], outputs.patch_edges, now_ns)
-            self._record(topics['tire_state'], outputs.tire_state, now_ns)
+            self._record(topics['tire_wrench'], _WRENCH_TYPE, wrench_cdr, now_ns)
+            self._record(topics['patch_edges'], _MULTIARRAY_TYPE, patch_cdr, now_ns)
+            self._record(topics['tire_state'], _MULTIARRAY_TYPE, state_cdr, now_ns)
         self.publish_diagnostics()
 
     # ------------------------------------------------------------ diagnostics
