@@ -16,16 +16,21 @@ Parameters (read-only, set at start-up with ``--ros-args -p name:=value``): ``po
 ``topics``, ``discovery_period``, ``qos_depth``; see docs/monitor.md.
 
 What a client can cost (issue 17): at most ``CLIENT_BACKLOG_MESSAGES`` queued messages (the
-SDK's per-client queue), never a stop: a client that does not take the server's Close within
-``STOP_GRACE_S`` has its connection reset (``drop_connections``).
+SDK's per-client queue); never a stop: a client that does not take the server's Close within
+``STOP_GRACE_S`` has its connection reset (``drop_connections``); at most ``LOG_BURST`` log
+lines of a kind from a client host per ``LOG_WINDOW_S``, then one line with the count
+(``LogRateLimit``).
 """
 
 import functools
+import logging
 import os
+import re
 import socket
 import struct
 import sys
 import threading
+import time
 
 import foxglove
 from foxglove import Channel, Context, Schema
@@ -36,6 +41,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from tire_shell_ros.bag import BagError, ros_schema_text
 from tire_shell_ros.node.runner import run_nodes
+from tire_shell_ros.quoting import quote
 from tire_shell_ros.ros.message_types import message_class, MessageTypeError
 
 NODE_NAME = 'tire_shell_monitor'
@@ -57,6 +63,24 @@ CLIENT_BACKLOG_MESSAGES = 1024
 # ``WebSocketServer.stop`` awaits every client task): past this, such connections are reset.
 STOP_GRACE_S = 0.25
 
+# The SDK logs one line per event a client causes (an unknown channel id, an invalid message, a
+# failed handshake), so a client can write the log as fast as it sends. Of each kind of line
+# (the text with its numbers and addresses blanked) from each client host, LOG_BURST are
+# logged per LOG_WINDOW_S; the rest are counted, and one line per window says how many.
+LOG_BURST = 5
+LOG_WINDOW_S = 10.0
+# Kinds x hosts tracked at once; past that, new ones share one budget, LOG_OVERFLOW_KEY's
+# (memory stays bounded).
+LOG_KEYS_MAX = 256
+# The SDK's logger, whose records (Python logging, from its Rust threads) the monitor takes.
+SDK_LOGGER = 'foxglove'
+# An SDK line longer than this [characters], or not printable, is quoted (quoting.quote).
+SDK_LINE_LIMIT = 300
+# A client's address in the SDK's lines: 127.0.0.1:5555 or [::1]:5555 (host, port).
+_CLIENT_ADDRESS = re.compile(r'\b(\d{1,3}(?:\.\d{1,3}){3}):\d+\b|\[([0-9A-Fa-f:.%\w]*)\]:\d+')
+_NUMBER = re.compile(r'\d+')
+LOG_OVERFLOW_KEY = (None, '(other kinds)')
+
 
 class MonitorError(Exception):
     """A user error (bad parameter, port in use): printed as one line, no traceback."""
@@ -73,6 +97,110 @@ def is_tire_topic(topic):
 
     """
     return topic == DIAGNOSTICS_TOPIC or topic.rsplit('/', 1)[-1] in TIRE_TOPIC_BASENAMES
+
+
+class LogRateLimit:
+    """
+    Which log lines to keep: ``burst`` per key per ``window_s``, the rest counted.
+
+    A key's window opens with its first line and lasts ``window_s``; the lines past the first
+    ``burst`` in it are suppressed and counted, and ``summaries`` hands out each count once its
+    window has closed. Thread-safe: the SDK logs from its own threads.
+    """
+
+    def __init__(self, burst=LOG_BURST, window_s=LOG_WINDOW_S, max_keys=LOG_KEYS_MAX):
+        self.burst = burst
+        self.window_s = window_s
+        self._max_keys = max_keys
+        self._lock = threading.Lock()
+        # key -> [window start [s], lines in the window, suppressed, level]
+        self._windows = {}
+        self._closed = []  # (key, suppressed, level) of windows closed by a later line
+
+    def admit(self, key, level, now_s):
+        """Count one line of ``key`` at ``level``; return True if it is to be logged."""
+        with self._lock:
+            window = self._windows.get(key)
+            if window is None and len(self._windows) >= self._max_keys:
+                key = LOG_OVERFLOW_KEY
+                window = self._windows.get(key)
+            if window is None:
+                window = self._windows[key] = [now_s, 0, 0, level]
+            elif now_s - window[0] >= self.window_s:
+                if window[2]:
+                    self._closed.append((key, window[2], window[3]))
+                window[:] = [now_s, 0, 0, level]
+            window[1] += 1
+            window[3] = max(window[3], level)
+            if window[1] <= self.burst:
+                return True
+            window[2] += 1
+            return False
+
+    def summaries(self, now_s=None):
+        """
+        Return ``(key, suppressed, level)`` of each window closed by ``now_s`` [s], once.
+
+        Windows that have closed are forgotten (their keys start afresh); ``now_s`` None closes
+        every window (at the end).
+        """
+        with self._lock:
+            done, self._closed = self._closed, []
+            for key, window in list(self._windows.items()):
+                if now_s is None or now_s - window[0] >= self.window_s:
+                    del self._windows[key]
+                    if window[2]:
+                        done.append((key, window[2], window[3]))
+            return done
+
+
+def log_key(text):
+    """
+    Return ``(client host or None, kind)`` of an SDK log line, the rate limit's key.
+
+    The kind is the text with the client's address and every number blanked, cut to 80
+    characters, so lines that differ only in an id or a port count as one.
+    """
+    match = _CLIENT_ADDRESS.search(text)
+    host = (match.group(1) or match.group(2)) if match else None
+    kind = _NUMBER.sub('#', _CLIENT_ADDRESS.sub('<client>', text))
+    return host, kind[:80]
+
+
+class SdkLogHandler(logging.Handler):
+    """Log the SDK's records on a ROS logger, rate-limited per client host and kind."""
+
+    _SEVERITIES = ((logging.ERROR, 'error'), (logging.WARNING, 'warning'),
+                   (logging.INFO, 'info'), (logging.NOTSET, 'debug'))
+
+    def __init__(self, ros_logger, limit=None):
+        super().__init__()
+        self._ros_logger = ros_logger
+        self.limit = limit or LogRateLimit()
+
+    def _log(self, level, text):
+        name = next(name for floor, name in self._SEVERITIES if level >= floor)
+        getattr(self._ros_logger, name)(text)
+
+    def emit(self, record):
+        """Log ``record`` unless its client used up this kind's lines for the window."""
+        try:
+            text = record.getMessage()
+            if self.limit.admit(log_key(text), record.levelno, time.monotonic()):
+                if len(text) > SDK_LINE_LIMIT or not text.isprintable():
+                    text = quote(text, SDK_LINE_LIMIT)
+                self._log(record.levelno, text)
+        except Exception:  # noqa: BLE001 - logging's contract: a handler never raises
+            self.handleError(record)
+
+    def log_summaries(self, final=False):
+        """Log one line per closed window that suppressed lines (every window if ``final``)."""
+        for (host, kind), count, level in self.limit.summaries(
+                None if final else time.monotonic()):
+            source = f'client {host}' if host else 'the server'
+            self._log(level, f'{count} more line(s) like {quote(kind)} from {source} not logged '
+                             f'(at most {self.limit.burst} of a kind per client every '
+                             f'{self.limit.window_s:g} s)')
 
 
 class TireMonitor(Node):
@@ -117,11 +245,19 @@ class TireMonitor(Node):
         self._topic_subscriptions = {}  # topic -> rclpy Subscription
         self._topic_counts = {}        # topic -> messages forwarded
         self._skipped = set()    # topics reported once as unusable
+        # The SDK's log lines go to this node's log (logger tire_shell_monitor.foxglove), each
+        # client's rate-limited; the summaries of suppressed lines come from a timer.
+        self._sdk_log = SdkLogHandler(self.get_logger().get_child('foxglove'))
+        sdk_logger = logging.getLogger(SDK_LOGGER)
+        sdk_logger.addHandler(self._sdk_log)
+        self._sdk_propagate, sdk_logger.propagate = sdk_logger.propagate, False
+        self._server = None
         try:
             self._server = foxglove.start_server(
                 name=SERVER_NAME, host=self.host, port=self.port, context=self._fox_context,
                 message_backlog_size=CLIENT_BACKLOG_MESSAGES)
         except RuntimeError as err:
+            self.close()
             raise MonitorError(
                 f'cannot serve on host {self.host!r} port {self.port} (parameters host, port): '
                 f'{err}') from err
@@ -130,6 +266,7 @@ class TireMonitor(Node):
             self.get_logger().info(f'serving Foxglove WebSocket on ws://{self.host}:{self.port}')
             self.discover()
             self._timer = self.create_timer(discovery_period_s, self.discover)
+            self._log_timer = self.create_timer(LOG_WINDOW_S, self._sdk_log.log_summaries)
         except BaseException:
             self.close()  # the caller never gets the node, so it cannot stop the server
             raise
@@ -187,12 +324,18 @@ class TireMonitor(Node):
         Stop the WebSocket server (idempotent), within about twice ``STOP_GRACE_S``.
 
         Clients see the connection close; one that does not take the Close in time (it stopped
-        reading its socket, or never finished its handshake) sees it reset instead.
+        reading its socket, or never finished its handshake) sees it reset instead. The SDK's
+        lines go back to Python's logging after the stop, and the suppressed ones are counted.
         """
         server, self._server = getattr(self, '_server', None), None
-        if server is None:
-            return
-        stopped, dropped = stop_server(server, self.port, STOP_GRACE_S)
+        sdk_log, self._sdk_log = getattr(self, '_sdk_log', None), None
+        stopped, dropped = (stop_server(server, self.port, STOP_GRACE_S) if server is not None
+                            else (True, 0))
+        if sdk_log is not None:
+            sdk_logger = logging.getLogger(SDK_LOGGER)
+            sdk_logger.removeHandler(sdk_log)
+            sdk_logger.propagate = self._sdk_propagate
+            sdk_log.log_summaries(final=True)
         if dropped:
             self.get_logger().warning(
                 f'{dropped} client connection(s) did not take the close within {STOP_GRACE_S} s '
@@ -201,8 +344,9 @@ class TireMonitor(Node):
             self.get_logger().error(
                 f'the server still waits for its clients {2 * STOP_GRACE_S} s after the stop; '
                 'exiting without it')
-        counts = ', '.join(f'{t}: {n}' for t, n in sorted(self._topic_counts.items()))
-        self.get_logger().info(f'server stopped; messages forwarded: {{{counts}}}')
+        if server is not None:
+            counts = ', '.join(f'{t}: {n}' for t, n in sorted(self._topic_counts.items()))
+            self.get_logger().info(f'server stopped; messages forwarded: {{{counts}}}')
 
     def destroy_node(self):
         """Stop the server, then destroy the node."""
