@@ -354,6 +354,31 @@ def test_topics_parameter_selects_exactly_those_topics(ros_node, publishers):
     assert sorted(re.findall(r'serving (/\S+)', log)) == sorted(served) == sorted(channels)
 
 
+def test_old_subprotocol_is_refused_and_no_time_capability(ros_node, publishers):
+    """foxglove.websocket.v1-only clients get HTTP 400 (as from foxglove_bridge 3.x); no 'time'."""
+    child, port, _served = start_monitor(len(PUBLISHED))
+    try:
+        async def session():
+            with pytest.raises(websockets.InvalidStatus) as refused:
+                async with websockets.connect(f'ws://127.0.0.1:{port}',
+                                              subprotocols=['foxglove.websocket.v1']):
+                    pass
+            both = ['foxglove.websocket.v1', SUBPROTOCOL]
+            async with websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=both) as ws:
+                return refused.value.response.status_code, ws.subprotocol, await read_json(ws)
+
+        status, chosen, info = asyncio.run(session())
+        code = child.stop(signal.SIGINT)
+    finally:
+        child.kill()
+    assert status == 400 and chosen == SUBPROTOCOL
+    assert info['op'] == 'serverInfo'
+    assert 'time' not in info['capabilities']
+    assert code == 0
+    # The refusal is one line of the SDK's, in the monitor's log (docs/monitor.md).
+    assert re.search(r'Dropping client 127\.0\.0\.1:\d+: handshake failed', ''.join(child.text))
+
+
 def test_port_in_use_is_a_clear_error():
     with socket.socket() as taken:
         taken.bind(('127.0.0.1', 0))
