@@ -35,6 +35,9 @@
     # Wheel speed from: topic (std_msgs/Float64 on wheel_speed, rad/s) | joint_state
     # (sensor_msgs/JointState on joint_state_topic, velocity of wheel_joint; stamp carried).
     wheel_speed_source: 'topic'
+    # Vertical input: deflection (H [m] on deflection) | load (vertical load [N] on wheel_load:
+    # the deflection that carries it at (Omega, p0) is solved, as vehicle models know loads).
+    vertical_input: 'deflection'
     # JointState topic (relative to the wheel's namespace, or absolute: /joint_states).
     joint_state_topic: 'joint_states'
     # Executor: events (rclpy.experimental.EventsExecutor; 4 wheels x 1 kHz without drops in the

@@ -29,7 +29,8 @@ points = st.tuples(floats, st.one_of(st.none(), st.tuples(floats, ages)), pressu
                    st.booleans(), st.booleans(), st.booleans())
 
 
-def _scalar_level(omega, deflection, pressure, has_joint, solved, flags, s_bad, h_bad, p_bad):
+def _scalar_level(vertical, omega, deflection, pressure, has_joint, solved, flags, s_bad, h_bad,
+                  p_bad):
     """Return what the node's evaluation (TireShellNode.evaluate) gives, by the scalar checks."""
     conditions = []
     if s_bad:
@@ -40,7 +41,7 @@ def _scalar_level(omega, deflection, pressure, has_joint, solved, flags, s_bad, 
         problem = policy.check_input('wheel_speed', omega, 0.0, STALE_S, '/s')
         conditions += [problem[0]] if problem else []
     value, age = deflection if deflection is not None else (None, 0.0)
-    problem = policy.check_input('deflection', value, age, STALE_S, '/d',
+    problem = policy.check_input(vertical, value, age, STALE_S, '/d',
                                  malformed='bad' if h_bad and deflection is not None else None)
     conditions += [problem[0]] if problem else []
     p_value, p_age = pressure if pressure is not None else (None, 0.0)
@@ -62,8 +63,8 @@ def _scalar_level(omega, deflection, pressure, has_joint, solved, flags, s_bad, 
 
 
 @settings(max_examples=400, deadline=None)
-@given(st.lists(points, min_size=1, max_size=20))
-def test_scalar_and_vectorized_checks_agree(batch):
+@given(st.sampled_from(['deflection', 'wheel_load']), st.lists(points, min_size=1, max_size=20))
+def test_scalar_and_vectorized_checks_agree(vertical, batch):
     omega = np.array([b[0] for b in batch])
     has_h = np.array([b[1] is not None for b in batch])
     h = np.array([b[1][0] if b[1] is not None else np.nan for b in batch])
@@ -79,11 +80,11 @@ def test_scalar_and_vectorized_checks_agree(batch):
     conditions = policy.series_conditions(
         np.where(s_bad, np.nan, omega), h, has_h, h_stale, has_p & ~p_stale, p_stale, p, solved,
         flags, has_joint=has_joint, speed_malformed=s_bad, deflection_malformed=h_bad & has_h,
-        pressure_malformed=p_bad & has_p)
+        pressure_malformed=p_bad & has_p, vertical=vertical)
     levels = policy.levels(conditions)
     published = policy.published_mask(conditions)
     for i, point in enumerate(batch):
-        level, out, _flags = _scalar_level(*point)
+        level, out, _flags = _scalar_level(vertical, *point)
         assert (int(levels[i]), bool(published[i])) == (level, out), point
 
 

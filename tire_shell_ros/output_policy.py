@@ -51,9 +51,10 @@ class Condition:
 
 CONDITIONS = {c.name: c for c in (
     Condition('waiting', WARN, False, 'no message yet on `wheel_speed` / `deflection`'),
-    Condition('not_finite', ERROR, False, 'NaN/Inf wheel speed or deflection'),
+    Condition('not_finite', ERROR, False, 'NaN/Inf wheel speed, deflection or load'),
     Condition('negative_deflection', ERROR, False,
               'negative deflection (wheel off the ground or sign reversed)'),
+    Condition('negative_load', ERROR, False, 'negative `wheel_load` (`vertical_input: load`)'),
     Condition('stale', ERROR, False, '`wheel_speed`/`deflection` older than `stale_timeout`'),
     Condition('joint_missing', ERROR, False, 'JointState without `wheel_joint`'),
     Condition('malformed_input', ERROR, False,
@@ -61,7 +62,7 @@ CONDITIONS = {c.name: c for c in (
     Condition('pressure_invalid', ERROR, False,
               '`inflation_pressure` message NaN/Inf or <= 0 Pa'),
     Condition('out_of_table', WARN, True,
-              'speed, deflection or pressure outside the table'),
+              'speed, deflection, load or pressure outside the table'),
     Condition('pressure_stale', WARN, True, '`inflation_pressure` topic gone stale'),
     Condition('model_flags', WARN, True,
               'model flags (near/past critical speed, no contact, weak decay...)'),
@@ -141,6 +142,12 @@ def negative_deflection_text(topic: str, value: float) -> str:
             'output; publish compression as H >= 0')
 
 
+def negative_load_text(topic: str, value: float) -> str:
+    """Text of condition ``negative_load``."""
+    return (f'{topic} is {value:.6g} N < 0 (a tire only pushes): no output; publish the '
+            'vertical load as N >= 0')
+
+
 def pressure_invalid_text(topic: str, value: float) -> str:
     """Text of condition ``pressure_invalid`` (also a NaN/Inf pressure)."""
     return (f'{topic} is {value!r} Pa: no output until a finite pressure > 0 arrives; fix its '
@@ -191,6 +198,25 @@ def model_flags_text(flags: int) -> str:
             + ' (estimate published; see the flags field of tire_state)')
 
 
+def load_deflection(table: Any, load_N: Any, omega_rad_s: Any, pressure_Pa: Any,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the deflection [m] that carries ``load_N`` [N], and the flags to add to the output.
+
+    ``vertical_input: load``, the report's steady-state load conditions, by the table's inverse
+    (``TireTable.deflection_for_load``); scalars or arrays. Zero load is no contact: H = 0, a
+    zero wrench. A load beyond what the table's largest deflection carries, or below the
+    smallest a patch carries (the viscous law's jump at the contact onset), is clamped to that
+    deflection and flagged OUT_OF_TABLE. Negative and non-finite loads never get here
+    (``check_input``).
+    """
+    deflection, flags = table.deflection_for_load(load_N, omega_rad_s, pressure_Pa,
+                                                  return_flags=True)
+    zero = np.asarray(load_N) == 0.0
+    return (np.where(zero, 0.0, deflection),
+            np.where(zero, 0, np.asarray(flags) & int(Flag.OUT_OF_TABLE)))
+
+
 # ------------------------------------------------------------------- scalar checks (node)
 def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s: float,
                 topic: str, kind: str = 'std_msgs/Float64',
@@ -201,7 +227,8 @@ def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s
     Parameters
     ----------
     name : str
-        ``wheel_speed`` [rad/s] or ``deflection`` [m] (only a deflection must be >= 0).
+        ``wheel_speed`` [rad/s], ``deflection`` [m] or ``wheel_load`` [N] (the last two must
+        be >= 0).
     value : float or None
         The latest message's value; None before the first one.
     age_s, stale_timeout_s : float
@@ -224,6 +251,8 @@ def check_input(name: str, value: Optional[float], age_s: float, stale_timeout_s
         return 'stale', stale_text(topic, stale_timeout_s)
     if name == 'deflection' and value < 0.0:
         return 'negative_deflection', negative_deflection_text(topic, value)
+    if name == 'wheel_load' and value < 0.0:
+        return 'negative_load', negative_load_text(topic, value)
     return None
 
 
@@ -259,16 +288,17 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
                       speed_malformed: Optional[np.ndarray] = None,
                       deflection_malformed: Optional[np.ndarray] = None,
                       pressure_malformed: Optional[np.ndarray] = None,
-                      ) -> dict[str, np.ndarray]:
+                      vertical: str = 'deflection') -> dict[str, np.ndarray]:
     """
     Check every wheel-speed message of a recorded wheel at once, as the node checks one.
 
     Parameters
     ----------
     omega, deflection : float arrays
-        Wheel speed [rad/s] and the deflection in effect [m] (any value where there is none).
+        Wheel speed [rad/s] and the vertical input in effect (any value where there is none):
+        the deflection [m], or with ``vertical='wheel_load'`` the load [N].
     has_deflection, deflection_stale : bool arrays
-        A deflection message exists before the input; it is older than ``stale_timeout``.
+        A vertical-input message exists before the input; it is older than ``stale_timeout``.
     pressure_fresh, pressure_stale : bool arrays
         A pressure message is in effect and fresh / in effect and stale.
     pressure_topic_Pa : float array
@@ -282,6 +312,9 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
     speed_malformed, deflection_malformed, pressure_malformed : bool arrays, optional
         The wheel-speed message, or the deflection / pressure message in effect, could not be
         read (its value is then any, e.g. NaN). Default: none.
+    vertical : str
+        ``deflection`` or ``wheel_load`` (``vertical_input: load``): which condition a
+        negative value raises.
 
     Returns
     -------
@@ -304,6 +337,8 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
     h_not_finite = h_read & ~finite_h
     stale = h_read & finite_h & deflection_stale
     negative = h_read & finite_h & ~deflection_stale & (deflection < 0.0)
+    negative_name = 'negative_load' if vertical == 'wheel_load' else 'negative_deflection'
+
     speed_not_finite = has_joint & ~s_bad & ~np.isfinite(omega)
     p_malformed = pressure_fresh & p_bad
     p_not_valid = pressure_fresh & ~p_bad & ~(np.isfinite(pressure_topic_Pa)
@@ -318,7 +353,7 @@ def series_conditions(omega: np.ndarray, deflection: np.ndarray, has_deflection:
         'waiting': waiting,
         'not_finite': speed_not_finite | h_not_finite,
         'stale': stale,
-        'negative_deflection': negative,
+        negative_name: negative,
         'pressure_invalid': p_not_valid,
         'pressure_stale': pressure_stale,
         'no_solution': inputs_ok & ~solved,

@@ -12,8 +12,6 @@ from std_msgs.msg import Float64
 from tire_shell_ros.bag import cdr
 from tire_shell_ros.quoting import quote
 
-INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
-
 
 class InputSlot:
     """

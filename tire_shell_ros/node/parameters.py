@@ -102,6 +102,11 @@ SPECS = (
          'topic: std_msgs/Float64 on wheel_speed; joint_state: the velocity of wheel_joint in '
          'sensor_msgs/JointState on joint_state_topic (its header stamp goes to the outputs).',
          choices=('topic', 'joint_state'), read_only=True),
+    Spec('vertical_input', 'deflection',
+         'deflection: the tire deflection H [m] on deflection (std_msgs/Float64); load: the '
+         'vertical load [N] on wheel_load, and the deflection that carries it at (Ω, p0) is '
+         "solved (the report's steady-state load conditions; tire_state.deflection_m is it).",
+         choices=('deflection', 'load'), read_only=True),
     Spec('joint_state_topic', 'joint_states',
          'JointState topic in wheel_speed_source joint_state (relative, or /joint_states).',
          read_only=True, max_length=NAME_MAX),
@@ -139,6 +144,7 @@ class Config:
     record: bool
     record_path: str
     wheel_speed_source: str
+    vertical_input: str
     joint_state_topic: str
     wheel_joint: str
     executor: str

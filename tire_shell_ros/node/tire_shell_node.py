@@ -112,7 +112,9 @@ class TireShellNode(Node):
             raise StartupError(str(exc)) from None
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
-        self.inputs = {name: inputs.InputSlot() for name in inputs.INPUT_NAMES}
+        self.inputs = {name: inputs.InputSlot() for name in (
+            'wheel_speed', 'wheel_load' if config.vertical_input == 'load' else 'deflection',
+            'inflation_pressure')}
         self.published = 0
         self.rejected = 0
         self.last_result = None
@@ -127,23 +129,27 @@ class TireShellNode(Node):
         self.state_pub = self.create_publisher(Float64MultiArray, 'tire_state', qos)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Inputs arrive as CDR bytes (raw): reading the values out of them costs a tenth of
-        # what rclpy's conversion to message objects does (bag/cdr.py); the on_* methods below
-        # take message objects and are the same logic.
+        # what rclpy's conversion to message objects does (bag/cdr.py).
         self._joint_key = config.wheel_joint.encode()
+        # The vertical input is subscribed first: when it and the wheel speed are ready in the
+        # same wait, the single-threaded executor takes them in this order, so the speed that
+        # triggers an evaluation finds the vertical value sent before it (a simulator's step).
+        self.vertical = 'wheel_load' if config.vertical_input == 'load' else 'deflection'
+        self.vertical_sub = self.create_subscription(
+            Float64, self.vertical, self.on_deflection_cdr if self.vertical == 'deflection'
+            else self.on_wheel_load_cdr, qos, raw=True)
         if config.wheel_speed_source == 'joint_state':
             self.speed_sub = self.create_subscription(
                 JointState, config.joint_state_topic, self.on_joint_state_cdr, qos, raw=True)
         else:
             self.speed_sub = self.create_subscription(
                 Float64, 'wheel_speed', self.on_wheel_speed_cdr, qos, raw=True)
-        self.deflection_sub = self.create_subscription(
-            Float64, 'deflection', self.on_deflection_cdr, qos, raw=True)
         self.pressure_sub = self.create_subscription(
             Float64, 'inflation_pressure', self.on_inflation_pressure_cdr, qos, raw=True)
 
         # Resolved names, looked up once: rclpy's topic_name property calls into rcl each time.
         self.topics = {'wheel_speed': self.speed_sub.topic_name,
-                       'deflection': self.deflection_sub.topic_name,
+                       self.vertical: self.vertical_sub.topic_name,
                        'inflation_pressure': self.pressure_sub.topic_name,
                        'tire_wrench': self.wrench_pub.topic_name,
                        'patch_edges': self.patch_pub.topic_name,
@@ -165,7 +171,7 @@ class TireShellNode(Node):
         self.recorder = None
         if config.record:
             self._start_recording(config)
-        for name in ('wheel_speed', 'deflection'):
+        for name in ('wheel_speed', self.vertical):
             self.health.set(name, policy.level_of('waiting'), self._waiting_text(name))
         self.get_logger().info(
             f'tire {self.table.tire.name}, {self.table.loss_law} loss, table '
@@ -354,14 +360,23 @@ class TireShellNode(Node):
     @guarded('deflection')
     def on_deflection_cdr(self, data):
         """Take a deflection H [m] (std_msgs/Float64, CDR, compression positive)."""
+        self._take_vertical(data)
+
+    @guarded('wheel_load')
+    def on_wheel_load_cdr(self, data):
+        """Take a vertical load [N] (std_msgs/Float64, CDR; ``vertical_input: load``)."""
+        self._take_vertical(data)
+
+    def _take_vertical(self, data):
+        name = self.vertical
         now_ns = self._now_ns()
         if self.recorder is not None:
-            self._record(self.topics['deflection'], _FLOAT64_TYPE, data, now_ns)
+            self._record(self.topics[name], _FLOAT64_TYPE, data, now_ns)
         value = inputs.read_float64(data)
         if value is None:
-            self._take_malformed('deflection', 'Float64', now_ns, inputs.float64_problem(data))
+            self._take_malformed(name, 'Float64', now_ns, inputs.float64_problem(data))
             return
-        self.inputs['deflection'].update(value, now_ns)
+        self.inputs[name].update(value, now_ns)
 
     @guarded('inflation_pressure')
     def on_inflation_pressure_cdr(self, data):
@@ -431,14 +446,20 @@ class TireShellNode(Node):
         else:
             self._set_condition('wheel_speed', speed_problem)
             omega = None
-        deflection = self._check_input('deflection', now_ns)
+        vertical = self._check_input(self.vertical, now_ns)
         pressure, extra = self._pressure(now_ns)
-        if omega is None or deflection is None or pressure is None:
+        if omega is None or vertical is None or pressure is None:
             # No estimate: the estimate's conditions describe none.
             health.clear('table_range')
             health.clear('model')
             return None
         table = self.tables.table
+        if self.vertical == 'wheel_load':
+            deflection, inverse_flags = policy.load_deflection(table, vertical, omega, pressure)
+            deflection = float(deflection)
+            extra |= int(inverse_flags)
+        else:
+            deflection = vertical
         result = table.lookup(omega, deflection, pressure)
         flags = int(result['flags']) | extra
         bad = missing_fields(result)
@@ -561,7 +582,7 @@ class TireShellNode(Node):
         self._subscribed = tuple(pub.get_subscription_count() > 0 for pub in (
             self.wrench_pub, self.patch_pub, self.state_pub))
         # Staleness shows even when no wheel-speed message arrives to trigger an evaluation.
-        for name in ('wheel_speed', 'deflection'):
+        for name in ('wheel_speed', self.vertical):
             entry = self.inputs[name]
             if (entry.value is not None
                     and entry.age_s(now_ns) > self._config.stale_timeout):
