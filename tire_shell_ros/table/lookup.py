@@ -391,14 +391,14 @@ class TireTable:
 
     def describe(self) -> str:
         """One-paragraph summary: tire, loss law, axes and node counts."""
-        h = self.header
-        axes = h['axes']
-        return (f"table for {self.tire.name} ({self.loss_law} loss), model {h['model_version']}: "
-                f"Ω {axes['omega']['min']:g}..{axes['omega']['max']:g} rad/s "
-                f"({axes['omega']['count']} nodes), H {axes['deflection']['min']:g}.."
-                f"{axes['deflection']['max']:g} m ({self.rolling.rows} rows in "
-                f"{self.rolling.segments} segments), p0 {axes['pressure']['min']:g}.."
-                f"{axes['pressure']['max']:g} Pa ({axes['pressure']['count']} nodes)")
+        # From the parts, which the loader checked, not the header's descriptive 'axes'.
+        part = self.rolling
+        return (f"table for {self.tire.name} ({self.loss_law} loss), model "
+                f"{self.header['model_version']}: "
+                f"Ω {part.o_min:g}..{part.o_max:g} rad/s ({part.n_o} nodes), "
+                f"H {part.h_min:g}..{part.h_max:g} m ({part.rows} rows in "
+                f"{part.segments} segments), p0 {part.p_min:g}..{part.p_max:g} Pa "
+                f"({part.n_p} nodes)")
 
 
 # SidedTable: taken from the aft part; load, moment and drag are the sum of both parts; the

@@ -24,6 +24,19 @@ STORED_FIELDS = tuple(f for f in SOLUTION_FIELDS if f not in EXACT_FIELDS and f 
 PRESSURE_SCALED = ('load_N', 'drag_N', 'moment_Nm')
 
 
+# Limits of a table file, checked before any of it is read (``npz_reader``). The default tables
+# are 18 MB (viscous) and 71 MB (structural); a grid 14 times the structural default still fits.
+# GridSpec.validate refuses to build a table that would not.
+TABLE_LIMIT_BYTES = 1 << 30
+# The JSON header is 3-7 kB.
+HEADER_LIMIT_BYTES = 1 << 20
+# Archive members: 6 in a viscous table, 26 in a structural one.
+MAX_MEMBERS = 64
+# Deflection segments of one part (3 or 2 today) and nodes of one segment.
+MAX_SEGMENTS = 8
+MAX_SEGMENT_NODES = 1_000_000
+
+
 class TableError(Exception):
     """A table file that cannot be used (names the file and what is wrong), or a bad request."""
 

@@ -17,23 +17,28 @@ table's header and parts.
 """
 
 import hashlib
-import io
 import json
 import math
 import os
 import pathlib
 import tempfile
-import zipfile
 
 import numpy as np
 
-from tire_shell_ros.model import Tire
+from tire_shell_ros.model import LOSS_LAWS, Tire
+from tire_shell_ros.quoting import quote, quote_path
 from tire_shell_ros.table.grid import GridPart, SEGMENT_MAPS
+from tire_shell_ros.table.npz_reader import NpzReader, shape_text
 from tire_shell_ros.table.schema import (
     FORMAT_NAME,
     FORMAT_VERSION,
+    HEADER_LIMIT_BYTES,
+    MAX_MEMBERS,
+    MAX_SEGMENT_NODES,
+    MAX_SEGMENTS,
     model_version,
     STORED_FIELDS,
+    TABLE_LIMIT_BYTES,
     TableError,
 )
 
@@ -82,8 +87,7 @@ def save_table(table, path, *, overwrite=False):
 
     """
     path = pathlib.Path(path)
-    if path.exists() and not overwrite:
-        raise TableError(f'{path} exists; refusing to overwrite it (use --force / overwrite)')
+    shown = quote_path(path)
     arrays = table_arrays(table)
     header = dict(table.header)
     header['sha256'] = checksum(header, arrays)
@@ -91,6 +95,9 @@ def save_table(table, path, *, overwrite=False):
     members['header'] = np.frombuffer(json.dumps(header, indent=1).encode(), dtype=np.uint8)
     directory = path.parent if str(path.parent) else pathlib.Path('.')
     try:
+        if path.exists() and not overwrite:
+            raise TableError(f'{shown} exists; refusing to overwrite it (use --force / '
+                             'overwrite)')
         directory.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
         try:
@@ -102,115 +109,174 @@ def save_table(table, path, *, overwrite=False):
                 os.unlink(tmp)
             raise
     except OSError as exc:
-        raise TableError(f'{path}: cannot write table: {exc.strerror or exc}') from None
+        raise TableError(f'{shown}: cannot write table: {exc.strerror or exc}') from None
     table.header = header
     table.path = path
 
 
-def _read_members(path):
-    """Every member of the npz as an array, or TableError for an unreadable file."""
-    if not path.exists():
-        raise TableError(f'{path}: no such table file')
-    if not path.is_file():
-        raise TableError(f'{path}: not a file')
+def _read_header(path, npz):
+    """Read the header member once its size is checked; check its format and version."""
+    shown = quote_path(path)
+    if 'header' not in npz.members:
+        raise TableError(f'{shown}: not a tire_shell_ros lookup table (no header member)')
+    member = npz.members['header']
+    if member.dtype.str != '|u1' or len(member.shape) != 1:
+        raise TableError(f'{shown}: not a tire_shell_ros lookup table (header is not bytes)')
+    if member.nbytes > HEADER_LIMIT_BYTES:
+        raise TableError(f'{shown}: table header of {member.nbytes} bytes, more than the '
+                         f'{HEADER_LIMIT_BYTES}-byte limit')
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise TableError(f'{path}: cannot read table file: {exc.strerror or exc}') from None
-    if not data.startswith(b'PK'):
-        raise TableError(f'{path}: not a tire_shell_ros lookup table (not an .npz archive)')
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            return {name: npz[name] for name in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-        if 'allow_pickle' in str(exc):
-            raise TableError(f'{path}: holds a pickled object array; refused (a table never '
-                             'contains pickles)') from None
-        raise TableError(f'{path}: truncated or damaged table file ({exc})') from None
-
-
-def _parse_header(path, members):
-    if 'header' not in members:
-        raise TableError(f'{path}: not a tire_shell_ros lookup table (no header member)')
-    raw = members['header']
-    if raw.dtype != np.uint8 or raw.ndim != 1:
-        raise TableError(f'{path}: not a tire_shell_ros lookup table (header is not bytes)')
-    try:
-        header = json.loads(raw.tobytes().decode('utf-8'))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise TableError(f'{path}: table header is not valid JSON ({exc})') from None
+        header = json.loads(npz.read('header').tobytes().decode('utf-8'))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        # ValueError: bad JSON, or an integer of more digits than Python converts.
+        raise TableError(f'{shown}: table header is not valid JSON '
+                         f'({quote(str(exc))})') from None
     if not isinstance(header, dict) or header.get('format') != FORMAT_NAME:
         got = header.get('format') if isinstance(header, dict) else type(header).__name__
-        raise TableError(f'{path}: not a tire_shell_ros lookup table (format {got!r}, '
+        raise TableError(f'{shown}: not a tire_shell_ros lookup table (format {quote(got)}, '
                          f'expected {FORMAT_NAME!r})')
     version = header.get('format_version')
     if version != FORMAT_VERSION:
-        raise TableError(f'{path}: table format version {version!r}; this software reads '
+        raise TableError(f'{shown}: table format version {quote(version)}; this software reads '
                          f'version {FORMAT_VERSION}: rebuild it with tire-shell build-table')
     for key in ('model_version', 'tire', 'loss_law', 'fields', 'axes', 'parts', 'sha256'):
         if key not in header:
-            raise TableError(f'{path}: table header lacks {key!r}')
+            raise TableError(f'{shown}: table header lacks {key!r}')
     return header
 
 
-def _tire_from_header(path, header):
-    fields = {f.name for f in Tire.__dataclass_fields__.values()}
-    tire_dict = header['tire']
-    if not isinstance(tire_dict, dict) or set(tire_dict) != fields:
-        raise TableError(f'{path}: table header has a malformed tire record')
-    try:
-        return Tire(**tire_dict)
-    except TypeError as exc:
-        raise TableError(f'{path}: table header has a malformed tire record ({exc})') from None
+def _is_text_list(value):
+    return isinstance(value, list) and all(isinstance(v, str) for v in value)
 
 
-def _check_part(path, name, arrays, header):
-    """Shapes, dtypes and values of one part; return a GridPart."""
+def _check_header(path, header):
+    """Check the header entries a table is made of: fields, loss law, parts, versions."""
+    shown = quote_path(path)
+    if header['fields'] != list(STORED_FIELDS):
+        raise TableError(f'{shown}: table fields {quote(header["fields"])} differ from this '
+                         "software's; rebuild it with tire-shell build-table")
+    scaled = header.get('pressure_scaled_fields', [])
+    if not _is_text_list(scaled) or not set(scaled) <= set(STORED_FIELDS):
+        raise TableError(f'{shown}: table header has malformed pressure_scaled_fields '
+                         f'{quote(scaled)}')
+    version = header['model_version']
+    if not (isinstance(version, str) and len(version) == 16
+            and all(c in '0123456789abcdef' for c in version)):
+        raise TableError(f'{shown}: table header has a malformed model version {quote(version)}')
+    if not isinstance(header['sha256'], str):
+        raise TableError(f'{shown}: table header has a malformed sha256 {quote(header["sha256"])}')
+    law = header['loss_law']
+    if law not in LOSS_LAWS:
+        raise TableError(f'{shown}: table header has an unknown loss law {quote(law)} (expected '
+                         f'one of {", ".join(LOSS_LAWS)})')
+    expected = PART_SETS[0] if law == 'viscous' else PART_SETS[1]
+    if not _is_text_list(header['parts']) or sorted(header['parts']) != expected:
+        raise TableError(f'{shown}: unknown table parts {quote(header["parts"])} for the '
+                         f'{law!r} loss law (expected {expected})')
+
+
+def _segments(path, name, header):
+    """Return a part's deflection segments from the header, (nodes, maps), each checked."""
+    layout = header.get('part_layouts')
+    entry = layout.get(name) if isinstance(layout, dict) else None
+    segments = entry.get('segments') if isinstance(entry, dict) else None
+    nodes, maps = [], []
+    for segment in segments if isinstance(segments, list) else ():
+        count = segment.get('nodes') if isinstance(segment, dict) else None
+        if isinstance(count, bool) or not isinstance(count, int):
+            break
+        nodes.append(count)
+        maps.append(segment.get('map'))
+    if not segments or len(nodes) != len(segments):
+        raise TableError(f'{quote_path(path)}: table header has no valid deflection segments '
+                         f'for part {name!r}')
+    if (len(nodes) > MAX_SEGMENTS or any(not 2 <= n <= MAX_SEGMENT_NODES for n in nodes)
+            or any(not isinstance(m, str) or m not in SEGMENT_MAPS for m in maps)):
+        raise TableError(f'{quote_path(path)}: inconsistent table ({name}): bad deflection '
+                         f'segments {quote(json.dumps(segments))} (at most {MAX_SEGMENTS} '
+                         f'segments of 2 to {MAX_SEGMENT_NODES} nodes, maps '
+                         f'{", ".join(SEGMENT_MAPS)})')
+    return nodes, maps
+
+
+def _check_shapes(path, name, members, nodes, n_fields):
+    """Check a part's arrays as their ``.npy`` headers declare them, before any is read."""
+    shown = quote_path(path)
+    shapes = {}
     for key in ARRAYS:
         member = f'{name}.{key}'
-        if member not in arrays:
-            raise TableError(f'{path}: table lacks array {member!r}')
-        if arrays[member].dtype.str != _DTYPES[key]:
-            raise TableError(f'{path}: array {member!r} has dtype {arrays[member].dtype}, '
+        if member not in members:
+            raise TableError(f'{shown}: table lacks array {member!r}')
+        if members[member].dtype.str != _DTYPES[key]:
+            raise TableError(f'{shown}: array {member!r} has dtype {members[member].dtype}, '
                              f'expected {_DTYPES[key]}')
+        shapes[key] = members[member].shape
+    o, p = shapes['omega_nodes'], shapes['pressure_nodes']
+    problems = []
+    if len(o) != 1 or o[0] < 2 or len(p) != 1 or p[0] < 2:
+        problems.append('axes need at least 2 nodes each')
+    else:
+        n_o, n_p, rows = o[0], p[0], sum(nodes)
+        expected = {'values': (n_o, n_p, rows, n_fields), 'flags': (n_o, n_p, rows),
+                    'boundaries': (n_o, n_p, len(nodes) + 1)}
+        for key, shape in expected.items():
+            if shapes[key] != shape:
+                problems.append(f'{key} have shape {shape_text(shapes[key])}, expected {shape}')
+    if problems:
+        raise TableError(f'{shown}: inconsistent table ({name}): ' + '; '.join(problems))
+
+
+def _check_members(path, npz, header, layouts):
+    """Every member is one the header's parts need, of the shape their grid gives."""
+    wanted = {'header'} | {f'{part}.{key}' for part in header['parts'] for key in ARRAYS}
+    extra = sorted(set(npz.members) - wanted)
+    if extra:
+        raise TableError(f'{quote_path(path)}: unexpected array {quote(extra[0])} in the table '
+                         f'(parts {", ".join(header["parts"])})')
+    for part, (nodes, _maps) in layouts.items():
+        _check_shapes(path, part, npz.members, nodes, len(header['fields']))
+
+
+def _tire_from_header(path, header):
+    fields = {f.name: f.type for f in Tire.__dataclass_fields__.values()}
+    record = header['tire']
+    problem = None
+    if not isinstance(record, dict) or set(record) != set(fields):
+        problem = 'wrong entries'
+    elif not isinstance(record['name'], str):
+        problem = f'name {quote(record["name"])}'
+    else:
+        bad = [k for k in fields if k != 'name' and (
+            isinstance(record[k], bool) or not isinstance(record[k], (int, float))
+            or not math.isfinite(record[k]))]
+        if bad:
+            problem = f'{bad[0]} = {quote(record[bad[0]])}'
+    if problem:
+        raise TableError(f'{quote_path(path)}: table header has a malformed tire record '
+                         f'({problem})')
+    return Tire(**{k: (v if k == 'name' else float(v)) for k, v in record.items()})
+
+
+def _check_values(path, name, arrays, nodes, maps):
+    """Check a part's node values (axes, deflection range) and return its GridPart."""
     o, p = arrays[f'{name}.omega_nodes'], arrays[f'{name}.pressure_nodes']
     b, v, f = (arrays[f'{name}.{k}'] for k in ('boundaries', 'values', 'flags'))
-    layout = header.get('part_layouts')
-    segments = layout.get(name, {}).get('segments') if isinstance(layout, dict) else None
-    try:
-        nodes = [int(s['nodes']) for s in segments]
-        maps = [s['map'] for s in segments]
-    except (TypeError, KeyError, ValueError):
-        raise TableError(f'{path}: table header has no valid deflection segments for part '
-                         f'{name!r}') from None
     problems = []
-    if o.ndim != 1 or o.size < 2 or p.ndim != 1 or p.size < 2:
-        problems.append('axes need at least 2 nodes each')
-    elif not (np.all(np.isfinite(o)) and np.all(np.isfinite(p))):
+    if not (np.all(np.isfinite(o)) and np.all(np.isfinite(p))):
         problems.append('axes are not finite')
     elif np.any(np.diff(o) < 0) or np.any(np.diff(p) <= 0):
         problems.append('axes are not increasing')
     elif (not np.allclose(np.diff(o), (o[-1] - o[0]) / (o.size - 1), rtol=1e-9, atol=1e-12)
           or not np.allclose(np.diff(p), (p[-1] - p[0]) / (p.size - 1), rtol=1e-9)):
         problems.append('axes are not uniform')
-    if any(m not in SEGMENT_MAPS for m in maps) or any(n < 2 for n in nodes):
-        problems.append(f'bad deflection segments {segments}')
-    rows = sum(nodes)
-    n_fields = len(header['fields'])
-    if v.shape != (o.size, p.size, rows, n_fields):
-        problems.append(f'values have shape {v.shape}, expected '
-                        f'{(o.size, p.size, rows, n_fields)}')
-    if f.shape != (o.size, p.size, rows):
-        problems.append(f'flags have shape {f.shape}, expected {(o.size, p.size, rows)}')
-    if b.shape != (o.size, p.size, len(nodes) + 1):
-        problems.append(f'boundaries have shape {b.shape}')
-    elif not np.all(np.isfinite(b)):
+    if not np.all(np.isfinite(b)):
         problems.append('boundaries are not finite')
     elif not (np.all(b[..., 0] == b[0, 0, 0]) and np.all(b[..., -1] == b[0, 0, -1])
               and b[0, 0, 0] < b[0, 0, -1]):
         problems.append('deflection range differs between nodes')
     if problems:
-        raise TableError(f'{path}: inconsistent table ({name}): ' + '; '.join(problems))
+        raise TableError(f'{quote_path(path)}: inconsistent table ({name}): '
+                         + '; '.join(problems))
     return GridPart(o, p, b, nodes, maps, v, f)
 
 
@@ -231,7 +297,10 @@ def read_table(path, *, tire=None, loss_law=None, check_model=True):
     Read and validate a table file: the pieces a table is made of.
 
     ``lookup.load_table`` (and ``TireTable.load``) turn them into the table; this module stays
-    below the table classes, so that they can read and write files without a circle.
+    below the table classes, so that they can read and write files without a circle. Every
+    size is checked before the bytes are read: the file's (``TABLE_LIMIT_BYTES``), the
+    header's (``HEADER_LIMIT_BYTES``), and each array's shape against the grid the header
+    describes, so a file costs the memory of the table it honestly holds, never more.
 
     Parameters
     ----------
@@ -256,35 +325,33 @@ def read_table(path, *, tire=None, loss_law=None, check_model=True):
     Raises
     ------
     TableError
-        Missing, truncated, foreign, wrong-version, edited (checksum) or mismatched file.
+        Missing, too large, truncated, foreign, wrong-version, edited (checksum), inconsistent
+        or mismatched file.
 
     """
     path = pathlib.Path(path)
-    members = _read_members(path)
-    header = _parse_header(path, members)
-    arrays = {k: v for k, v in members.items() if k != 'header'}
+    shown = quote_path(path)
+    with NpzReader(path, limit_bytes=TABLE_LIMIT_BYTES, max_members=MAX_MEMBERS) as npz:
+        header = _read_header(path, npz)
+        _check_header(path, header)
+        layouts = {name: _segments(path, name, header) for name in header['parts']}
+        _check_members(path, npz, header, layouts)
+        arrays = {name: npz.read(name) for name in npz.members if name != 'header'}
     if checksum(header, arrays) != header['sha256']:
-        raise TableError(f'{path}: checksum mismatch: the table was modified or damaged '
+        raise TableError(f'{shown}: checksum mismatch: the table was modified or damaged '
                          'after it was written')
-    if header['fields'] != list(STORED_FIELDS):
-        raise TableError(f'{path}: table fields {header["fields"]} differ from this '
-                         "software's; rebuild it with tire-shell build-table")
     if check_model and header['model_version'] != model_version():
-        raise TableError(f'{path}: built by model version {header["model_version"]}, this is '
+        raise TableError(f'{shown}: built by model version {header["model_version"]}, this is '
                          f'{model_version()}: rebuild it with tire-shell build-table')
     table_tire = _tire_from_header(path, header)
     if tire is not None:
         same, key = _same_tire(tire, table_tire)
         if not same:
-            raise TableError(f'{path}: built for tire {table_tire.name!r} with {key} = '
-                             f'{getattr(table_tire, key)!r}, but {tire.name!r} has '
-                             f'{getattr(tire, key)!r}')
+            raise TableError(f'{shown}: built for tire {quote(table_tire.name)} with {key} = '
+                             f'{quote(getattr(table_tire, key))}, but {quote(tire.name)} has '
+                             f'{quote(getattr(tire, key))}')
     if loss_law is not None and header['loss_law'] != loss_law:
-        raise TableError(f'{path}: built for the {header["loss_law"]!r} loss law, not '
-                         f'{loss_law!r}')
-    expected = PART_SETS[0] if header['loss_law'] == 'viscous' else PART_SETS[1]
-    if not isinstance(header['parts'], list) or sorted(header['parts']) != expected:
-        raise TableError(f'{path}: unknown table parts {header["parts"]} for the '
-                         f'{header["loss_law"]!r} loss law (expected {expected})')
-    parts = {name: _check_part(path, name, arrays, header) for name in header['parts']}
+        raise TableError(f'{shown}: built for the {header["loss_law"]!r} loss law, not '
+                         f'{quote(loss_law)}')
+    parts = {name: _check_values(path, name, arrays, *layouts[name]) for name in header['parts']}
     return header, table_tire, parts
