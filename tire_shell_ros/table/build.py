@@ -22,6 +22,8 @@ their own side of the onset, checked against the solver, and moved back to their
 """
 
 import dataclasses
+import math
+import numbers
 import time
 
 import numpy as np
@@ -34,6 +36,7 @@ from tire_shell_ros.model.solve import (
     loss_coefficient,
     virtual_onset_cos_theta0,
 )
+from tire_shell_ros.quoting import quote
 from tire_shell_ros.table.grid import (
     fill_empty_no_contact,
     GridPart,
@@ -50,6 +53,7 @@ from tire_shell_ros.table.schema import (
     model_version,
     PRESSURE_SCALED,
     STORED_FIELDS,
+    TABLE_LIMIT_BYTES,
     TableError,
 )
 
@@ -96,21 +100,56 @@ class GridSpec:
     n_contact: int = 96
     onset_map: str = 'sqrt'
 
-    def validate(self):
-        """Raise TableError for a grid that cannot be built."""
+    def validate(self, loss_law=None):
+        """
+        Raise TableError for a grid that cannot be built.
+
+        With ``loss_law``, also for one whose table would exceed ``TABLE_LIMIT_BYTES``, the
+        largest file ``TireTable.load`` reads: every table built can be loaded.
+        """
+        counts = (self.n_omega, self.n_pressure, self.n_contact)
+        floats = (self.speed_max_mps, self.pressure_min_Pa, self.pressure_max_Pa,
+                  self.theta0_max)
         checks = [
-            (self.speed_max_mps > 0.0, 'speed_max_mps must be > 0'),
-            (self.n_omega >= 3, 'n_omega must be >= 3'),
-            (0.0 < self.pressure_min_Pa < self.pressure_max_Pa,
-             'need 0 < pressure_min_Pa < pressure_max_Pa'),
-            (self.n_pressure >= 2, 'n_pressure must be >= 2'),
-            (0.0 < self.theta0_max <= 1.2, 'theta0_max must be in (0, 1.2] rad'),
-            (self.n_contact >= 2, 'n_contact must be >= 2'),
-            (self.onset_map in ('sqrt', 'root3', 'root4'), 'onset_map must be sqrt|root3|root4'),
+            (all(isinstance(n, numbers.Integral) and not isinstance(n, bool) for n in counts),
+             'node counts must be integers'),
+            (all(isinstance(x, numbers.Real) and math.isfinite(x) for x in floats),
+             'speeds, pressures and theta0_max must be finite numbers'),
         ]
+        if all(ok for ok, _message in checks):
+            checks += [
+                (self.speed_max_mps > 0.0, 'speed_max_mps must be > 0'),
+                (self.n_omega >= 3, 'n_omega must be >= 3'),
+                (0.0 < self.pressure_min_Pa < self.pressure_max_Pa,
+                 'need 0 < pressure_min_Pa < pressure_max_Pa'),
+                (self.n_pressure >= 2, 'n_pressure must be >= 2'),
+                (0.0 < self.theta0_max <= 1.2, 'theta0_max must be in (0, 1.2] rad'),
+                (self.n_contact >= 2, 'n_contact must be >= 2'),
+                (self.onset_map in ('sqrt', 'root3', 'root4'),
+                 'onset_map must be sqrt|root3|root4'),
+            ]
         for ok, message in checks:
             if not ok:
-                raise TableError(f'bad grid: {message} (got {self})')
+                raise TableError(f'bad grid: {message} (got {quote(str(self), limit=400)})')
+        if loss_law is not None and self.table_bytes(loss_law) > TABLE_LIMIT_BYTES:
+            raise TableError(f'bad grid: its {loss_law} table would hold '
+                             f'{self.table_bytes(loss_law) / 2**20:.0f} MiB, more than the '
+                             f'{TABLE_LIMIT_BYTES / 2**20:.0f} MiB a table file may '
+                             f'(n_omega x n_pressure x n_contact = {self.n_omega} x '
+                             f'{self.n_pressure} x {self.n_contact})')
+
+    def table_bytes(self, loss_law):
+        """Return the bytes of this grid's arrays for ``loss_law`` (a file is a few kB more)."""
+        per_row = (len(STORED_FIELDS) + 1) * 8          # float64 values, int64 flags
+        both = segment_layout('both', self)[1]
+        side = segment_layout('side', self)[1]
+
+        def part(n_o, nodes):
+            return n_o * self.n_pressure * (sum(nodes) * per_row + (len(nodes) + 1) * 8)
+
+        if loss_law == STRUCTURAL:
+            return 4 * part(self.n_omega, side) + part(2, both)
+        return part(self.n_omega, both)
 
     def as_dict(self):
         return dataclasses.asdict(self)
@@ -342,7 +381,7 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
     if loss_law not in (VISCOUS, STRUCTURAL):
         raise TableError(f"loss_law must be 'viscous' or 'structural', not {loss_law!r}")
     spec = spec or GridSpec()
-    spec.validate()
+    spec.validate(loss_law)
     say = progress or (lambda _msg: None)
     start = time.perf_counter()
     a0 = tire.outer_radius_m
