@@ -5,6 +5,7 @@ import time
 
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model import LOSS_LAWS
+from tire_shell_ros.quoting import quote_path
 from tire_shell_ros.table import build_table, GridSpec, save_table, TableError
 from tire_shell_ros.tire_file import load_tire, TireFileError
 
@@ -38,8 +39,12 @@ def add_arguments(parser):
 def run(args):
     """Build, save, report."""
     out = pathlib.Path(args.out)
-    if out.exists() and not args.force:
-        raise CliError(f'{out} exists; use --force to overwrite it')
+    try:
+        exists = out.exists()
+    except OSError as exc:  # a name too long for the file system
+        raise CliError(f'{quote_path(out)}: {exc.strerror or exc}') from None
+    if exists and not args.force:
+        raise CliError(f'{quote_path(out)} exists; use --force to overwrite it')
     try:
         tire = load_tire(args.tire)
     except TireFileError as exc:

@@ -1,5 +1,6 @@
 """``tire-shell calibrate``: a tire YAML fitted to a user's measurements (section IV)."""
 
+import math
 import pathlib
 
 from tire_shell_ros.cli.errors import CliError
@@ -31,8 +32,20 @@ def add_arguments(parser):
     parser.add_argument('--force', action='store_true', help='replace an existing --out file')
 
 
+def _check_numbers(args):
+    """Refuse NaN and infinities up front: the fit would carry them into the tire file."""
+    for option in ('deflection', 'patch_length', 'drag', 'drag_omega', 'drag_deflection',
+                   'pressure'):
+        value = getattr(args, option)
+        if value is not None and not math.isfinite(value):
+            raise CliError(f'--{option.replace("_", "-")} must be a finite number, got {value}')
+    if args.pressure is not None and not args.pressure > 0.0:
+        raise CliError(f'--pressure must be > 0 Pa, got {args.pressure:g}')
+
+
 def run(args):
     """Calibrate and write the YAML."""
+    _check_numbers(args)
     try:
         base = load_tire(args.tire)
         changes = {}

@@ -2,6 +2,7 @@
 
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.figures import series
+from tire_shell_ros.quoting import quote_path
 from tire_shell_ros.tire_file import load_tire, TireFileError
 
 REPORT_TIRES = ('bias_ply_7.50x14', 'belted_7.50x14')
@@ -14,8 +15,8 @@ def add_arguments(parser):
     parser.add_argument('--format', choices=('png', 'svg', 'pdf'), default='png',
                         help='image format (default png)')
     parser.add_argument('--points', type=int, default=series.DEFAULT_POINTS, metavar='N',
-                        help='speed samples over 0-120 mph (default %(default)s, at least '
-                             f'{series.MIN_POINTS})')
+                        help='speed samples over 0-120 mph (default %(default)s, '
+                             f'{series.MIN_POINTS} to {series.MAX_POINTS})')
     parser.add_argument('--dpi', type=float, default=None,
                         help='raster resolution (default 110)')
 
@@ -26,6 +27,9 @@ def run(args):
 
     if args.points < series.MIN_POINTS:
         raise CliError(f'--points must be at least {series.MIN_POINTS}, got {args.points}')
+    if args.points > series.MAX_POINTS:
+        raise CliError(f'--points must be at most {series.MAX_POINTS} (every 0.1 mph), got '
+                       f'{args.points}')
     if args.dpi is not None and not 10.0 <= args.dpi <= 1200.0:
         raise CliError(f'--dpi must be between 10 and 1200, got {args.dpi:g}')
     try:
@@ -36,5 +40,6 @@ def run(args):
         build.write_figures(args.out_dir, tires, points=args.points, fmt=args.format,
                             dpi=args.dpi, progress=print)
     except OSError as exc:
-        raise CliError(f'cannot write figures to {args.out_dir}: {exc}')
+        raise CliError(f'cannot write figures to {quote_path(args.out_dir)}: '
+                       f'{exc.strerror or exc}')
     return 0

@@ -11,6 +11,7 @@ import numpy as np
 
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model.flags import flag_names
+from tire_shell_ros.quoting import quote
 
 # The contract keys of DESIGN.md, in print order, then our additions.
 CONTRACT_KEYS = (
@@ -25,7 +26,8 @@ def number_list(text, option):
     try:
         values = [float(part) for part in str(text).split(',') if part.strip()]
     except ValueError:
-        raise CliError(f'{option} takes numbers (comma separated for several), got {text!r}')
+        raise CliError(f'{option} takes numbers (comma separated for several), got '
+                       f'{quote(str(text))}') from None
     if not values:
         raise CliError(f'{option} needs at least one number')
     return np.array(values)
@@ -63,12 +65,15 @@ def operating_points(args, tire):
 
 def records(fields, extra_keys=()):
     """Turn {field: array} into one JSON-ready dict per point (flags as names, NaN as null)."""
-    size = np.asarray(fields['load_N']).size
+    keys = CONTRACT_KEYS + tuple(extra_keys)
+    # Flattened once per field: ravel() of a broadcast field copies it, and doing that per
+    # point made a 43 000-point lookup take minutes.
+    columns = {key: np.asarray(fields[key]).ravel() for key in keys}
     out = []
-    for i in range(size):
+    for i in range(columns['load_N'].size):
         record = {}
-        for key in CONTRACT_KEYS + tuple(extra_keys):
-            value = np.asarray(fields[key]).ravel()[i]
+        for key in keys:
+            value = columns[key][i]
             if key == 'flags':
                 record[key] = flag_names(int(value))
             else:

@@ -35,6 +35,8 @@ ROLLING_LIMIT_RAD_S = 1e-6
 AFT_OF_CENTER_RAD = 1e-12
 DEFAULT_POINTS = 61               # speed samples over 0-120 mph (every 2 mph)
 MIN_POINTS = 3
+# Every 0.1 mph, about a minute of solving; 10^8 points took all the memory there was.
+MAX_POINTS = 1201
 
 SPEED_AXIS = ('speed [mph]', 'mph', ('m/s', MPH_mps))
 # Figs. 5 and 11 draw both edges: θ_F ahead of the axle and -θ_A behind it.
@@ -368,6 +370,8 @@ def all_figures(tires, points=DEFAULT_POINTS):
     """Every figure, in file order: Figs. 5-15 of the report, then the standing waves (16)."""
     if int(points) < MIN_POINTS:
         raise ValueError(f'points must be at least {MIN_POINTS}, got {points}')
+    if int(points) > MAX_POINTS:
+        raise ValueError(f'points must be at most {MAX_POINTS}, got {points}')
     tires = list(tires)
     return (viscous_figures(tires, points) + structural_figures(tires, points)
             + [_wave_figure('fig16_standing_wave', tires, points)])
