@@ -28,8 +28,11 @@ PACKAGE = 'tire_shell_ros'
 #   plots      plots of a recorded bag: they read bags (bag.reader), nothing of ROS.
 #   node       the rclpy node and its runner.
 #   ros        rclpy tools built on the node and bags: record, play, monitor, demo.
+#   sim        the MuJoCo vehicle simulator: above the node and the recorder, which it starts
+#              as child processes and whose topics it speaks.
 #   cli        argument parsing only; imports anything below it.
-LAYERS = ('model', 'top-level', 'table', 'figures', 'bag', 'plots', 'node', 'ros', 'cli')
+LAYERS = ('model', 'top-level', 'table', 'figures', 'bag', 'plots', 'node', 'ros', 'sim',
+          'cli')
 TOP_LEVEL = 'top-level'
 
 # No module over this many lines (issue 12), unless it is one cohesive class: name it here

@@ -24,6 +24,7 @@ VERBS = {
     'bag': ('bag_tools', 'bag maintenance (repair)'),
     'plot': ('bag_plot', 'plot load, drag, patch edges and speed of a bag'),
     'demo': ('demo', 'build the default table, replay the sample bag, record, plot'),
+    'sim': ('sim', 'a MuJoCo vehicle on four tire nodes, in lockstep on /clock'),
 }
 
 
