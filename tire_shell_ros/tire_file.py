@@ -9,6 +9,7 @@ without YAML anchors or aliases and at most ``bounded_yaml.MAX_DEPTH`` levels de
 names code to run (the safe loader's tags only).
 """
 
+import dataclasses
 import math
 import os
 import pathlib
@@ -157,6 +158,27 @@ def tire_from_dict(document, source='<dict>'):
         raise TireFileError(f'{source}: shell.outer_radius_m must exceed '
                             f'shell.structural_radius_m (a0 > a)')
     return Tire(**values)
+
+
+def tire_from_record(record, source='<record>'):
+    """
+    Validate a flat tire record (``Tire.as_dict()``, as a table header stores it); a ``Tire``.
+
+    The same checks as a tire file's (``tire_from_dict``): a table's tire is data from anyone
+    too, and an outer radius of 0 in it made every lookup divide by zero.
+    """
+    names = [f.name for f in dataclasses.fields(Tire)]
+    if not isinstance(record, dict) or set(record) != set(names):
+        got = _keys(record) if isinstance(record, dict) else quote(record)
+        raise TireFileError(f'{source}: a tire record has the entries {", ".join(names)}; '
+                            f'got {got}')
+    document = {'name': record['name']}
+    for key_path, (attr, *_rest) in list(FIELDS.items()) + list(OPTIONAL.items()):
+        node = document
+        for key in key_path[:-1]:
+            node = node.setdefault(key, {})
+        node[key_path[-1]] = record[attr]
+    return tire_from_dict(document, source=source)
 
 
 def tire_to_dict(tire, description='', provenance=''):

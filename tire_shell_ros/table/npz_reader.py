@@ -17,6 +17,7 @@ import math
 import os
 import stat
 import struct
+import tokenize
 import zipfile
 
 import numpy as np
@@ -34,8 +35,10 @@ _MAX_COMMENT = 0xFFFF
 _DIRECTORY_BYTES_PER_MEMBER = 512
 # Largest .npy header read (numpy's own default for untrusted files).
 _NPY_HEADER_LIMIT = 10_000
+# What zipfile and numpy raise on damaged bytes: numpy parses a .npy header with ast (and, for
+# old headers, tokenize), so garbage there is a SyntaxError or TokenError.
 _ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError, KeyError,
-           NotImplementedError, struct.error, OverflowError)
+           NotImplementedError, struct.error, OverflowError, SyntaxError, tokenize.TokenError)
 
 
 def shape_text(shape):

@@ -25,7 +25,7 @@ import tempfile
 
 import numpy as np
 
-from tire_shell_ros.model import LOSS_LAWS, Tire
+from tire_shell_ros.model import LOSS_LAWS
 from tire_shell_ros.quoting import quote, quote_path
 from tire_shell_ros.table.grid import GridPart, SEGMENT_MAPS
 from tire_shell_ros.table.npz_reader import NpzReader, shape_text
@@ -41,6 +41,7 @@ from tire_shell_ros.table.schema import (
     TABLE_LIMIT_BYTES,
     TableError,
 )
+from tire_shell_ros.tire_file import tire_from_record, TireFileError
 
 ARRAYS = ('omega_nodes', 'pressure_nodes', 'boundaries', 'values', 'flags')
 # The part sets a table may have: viscous, and structural (one per edge and branch, and rest).
@@ -180,8 +181,10 @@ def _segments(path, name, header):
     layout = header.get('part_layouts')
     entry = layout.get(name) if isinstance(layout, dict) else None
     segments = entry.get('segments') if isinstance(entry, dict) else None
+    if not isinstance(segments, list):
+        segments = []
     nodes, maps = [], []
-    for segment in segments if isinstance(segments, list) else ():
+    for segment in segments:
         count = segment.get('nodes') if isinstance(segment, dict) else None
         if isinstance(count, bool) or not isinstance(count, int):
             break
@@ -238,23 +241,16 @@ def _check_members(path, npz, header, layouts):
 
 
 def _tire_from_header(path, header):
-    fields = {f.name: f.type for f in Tire.__dataclass_fields__.values()}
+    """Return the table's tire, checked as a tire file is (ranges too: lookups divide by a0)."""
     record = header['tire']
-    problem = None
-    if not isinstance(record, dict) or set(record) != set(fields):
-        problem = 'wrong entries'
-    elif not isinstance(record['name'], str):
-        problem = f'name {quote(record["name"])}'
-    else:
-        bad = [k for k in fields if k != 'name' and (
-            isinstance(record[k], bool) or not isinstance(record[k], (int, float))
-            or not math.isfinite(record[k]))]
-        if bad:
-            problem = f'{bad[0]} = {quote(record[bad[0]])}'
-    if problem:
+    try:
+        if isinstance(record, dict) and not isinstance(record.get('name'), str):
+            raise TireFileError(f'tire record: name must be a text, got '
+                                f'{quote(record.get("name"))}')
+        return tire_from_record(record, source='tire record')
+    except TireFileError as exc:
         raise TableError(f'{quote_path(path)}: table header has a malformed tire record '
-                         f'({problem})')
-    return Tire(**{k: (v if k == 'name' else float(v)) for k, v in record.items()})
+                         f'({exc})') from None
 
 
 def _check_values(path, name, arrays, nodes, maps):
@@ -354,4 +350,25 @@ def read_table(path, *, tire=None, loss_law=None, check_model=True):
         raise TableError(f'{shown}: built for the {header["loss_law"]!r} loss law, not '
                          f'{quote(loss_law)}')
     parts = {name: _check_values(path, name, arrays, *layouts[name]) for name in header['parts']}
+    _check_shared_axes(path, parts)
     return header, table_tire, parts
+
+
+def _check_shared_axes(path, parts):
+    """
+    Check that every part has the same Ω and p0 nodes (``rest``: the p0 nodes, Ω = 0).
+
+    A lookup clamps a query to the first part's axes and then indexes every part with them; the
+    compiled kernel does not check bounds, so a forged part on other axes would be read outside
+    its arrays.
+    """
+    names = sorted(parts)
+    first = parts['rolling' if 'rolling' in parts else 'fwd_inner']
+    for name in names:
+        part = parts[name]
+        same_p = np.array_equal(part.pressure_nodes, first.pressure_nodes)
+        same_o = (np.all(part.omega_nodes == 0.0) if name == 'rest'
+                  else np.array_equal(part.omega_nodes, first.omega_nodes))
+        if not (same_p and same_o):
+            raise TableError(f'{quote_path(path)}: inconsistent table ({name}): its axes differ '
+                             "from the other parts'")
