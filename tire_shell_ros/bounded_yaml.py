@@ -88,21 +88,24 @@ def read_bounded(path, limit_bytes):
     ------
     YamlRefused
         Not a regular file, too large, or unreadable (the reason, without the path).
-    OSError
-        Never: read errors are ``YamlRefused`` too.
 
     """
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, 'O_CLOEXEC', 0))
     except (OSError, ValueError) as exc:
         raise YamlRefused(f'cannot open: {getattr(exc, "strerror", None) or exc}') from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):   # checked on the descriptor: fdopen refuses a folder
+            os.close(fd)
+            raise YamlRefused('not a regular file')
+    except OSError as exc:
+        os.close(fd)
+        raise YamlRefused(f'cannot read: {exc.strerror or exc}') from None
     with os.fdopen(fd, 'rb') as handle:
+        if info.st_size > limit_bytes:
+            raise YamlRefused(f'{info.st_size} bytes, more than the {limit_bytes}-byte limit')
         try:
-            info = os.fstat(handle.fileno())
-            if not stat.S_ISREG(info.st_mode):
-                raise YamlRefused('not a regular file')
-            if info.st_size > limit_bytes:
-                raise YamlRefused(f'{info.st_size} bytes, more than the {limit_bytes}-byte limit')
             data = handle.read(limit_bytes + 1)
         except OSError as exc:
             raise YamlRefused(f'cannot read: {exc.strerror or exc}') from None
