@@ -11,6 +11,12 @@ The sha256 covers the header (without its ``sha256`` key, canonical JSON) and ev
 name, dtype, shape and bytes, so an edited header or array is caught. Every problem found while
 loading is a ``TableError`` whose message names the file and what is wrong.
 
+The checksum stops accidents, not forgers: anyone can re-sign a file. So every size is checked
+before it is read (``npz_reader``: the file at most ``TABLE_LIMIT_BYTES``, stored ``.npy``
+members whose bytes match their headers; the JSON header at most ``HEADER_LIMIT_BYTES``; each
+array's shape the one the header's grid gives), and every header entry a table uses is checked
+for its type and range, the tire record as a tire file is.
+
 This module knows the file, not the table classes: ``read_table`` returns a file's header, tire
 and parts, ``lookup.load_table`` makes the table of them, and ``save_table`` reads only a
 table's header and parts.
