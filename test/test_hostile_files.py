@@ -564,6 +564,17 @@ def test_tables_built_today_still_load_bit_for_bit(good):
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
+def test_an_unusable_cache_still_gives_a_table(cli, env, tmp_path):
+    """$TIRE_SHELL_CACHE naming a file: a warning and an uncached table, not a traceback."""
+    blocker = tmp_path / 'not_a_folder'
+    blocker.write_text('x')
+    env['TIRE_SHELL_CACHE'] = str(blocker)
+    done = cli('lookup', *POINT, '--json')
+    assert done.returncode == 0, done
+    assert 'not caching the table' in done.stderr and str(blocker) in done.stderr
+    assert json.loads(done.stdout)['load_N'] > 0
+
+
 # ------------------------------------------------------------------------------ CLI numbers
 
 def test_build_table_refuses_absurd_or_non_finite_grids(cli, tmp_path):

@@ -16,6 +16,7 @@ import warnings
 
 from tire_shell_ros import paths
 from tire_shell_ros.model import Tire
+from tire_shell_ros.quoting import quote_path
 from tire_shell_ros.table.build import build_table, GridSpec
 from tire_shell_ros.table.lookup import load_table
 from tire_shell_ros.table.schema import FORMAT_VERSION, model_version, TableError
@@ -46,7 +47,12 @@ def cache_path(tire_name_or_path, loss_law='viscous', spec=None):
     spec = spec or GridSpec()
     safe = re.sub(r'[^A-Za-z0-9._-]+', '_', tire.name) or 'tire'
     key = cache_key(tire, loss_law, spec)
-    return pathlib.Path(paths.cache_dir()) / f'{safe}-{loss_law}-{key}.npz'
+    try:
+        directory = paths.cache_dir()
+    except OSError as exc:  # $TIRE_SHELL_CACHE names a file, or a folder that cannot be made
+        raise TableError(f'table cache {quote_path(exc.filename or "")}: cannot use it: '
+                         f'{exc.strerror or exc}') from None
+    return pathlib.Path(directory) / f'{safe}-{loss_law}-{key}.npz'
 
 
 def default_table(tire_name_or_path, loss_law='viscous', *, spec=None, progress=None):
@@ -67,7 +73,11 @@ def default_table(tire_name_or_path, loss_law='viscous', *, spec=None, progress=
     """
     tire = _resolve_tire(tire_name_or_path)
     spec = spec or GridSpec()
-    path = cache_path(tire, loss_law, spec)
+    try:
+        path = cache_path(tire, loss_law, spec)
+    except TableError as exc:  # no usable cache: still a working (uncached) table
+        warnings.warn(f'not caching the table: {exc}', RuntimeWarning, stacklevel=2)
+        return build_table(tire, loss_law, spec, progress=progress)
     if path.exists():
         try:
             return load_table(path, tire=tire, loss_law=loss_law)
