@@ -200,7 +200,8 @@ def test_nesting_and_entry_limits_of_the_reader(tmp_path):
 @pytest.mark.parametrize('text,words', [
     ('- a\n- b\n', 'a tire file is a mapping, got list'),
     ('42\n', 'a tire file is a mapping, got int'),
-    ('', 'a tire file is a mapping, got NoneType'),
+    ('', 'a tire file is a mapping, got nothing (an empty file)'),
+    ('# only a comment\n', 'got nothing'),
     ('"just text"\n', 'a tire file is a mapping, got str'),
     ('a: [1, 2\n', 'not valid YAML'),
     ('a: 1\x00\n', 'not valid YAML'),

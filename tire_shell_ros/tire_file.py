@@ -128,7 +128,8 @@ def tire_from_dict(document, source='<dict>'):
     """Validate a parsed tire document and build a ``Tire``."""
     source = quote_path(source)
     if not isinstance(document, dict):
-        raise TireFileError(f'{source}: a tire file is a mapping, got {type(document).__name__}')
+        got = 'nothing (an empty file)' if document is None else type(document).__name__
+        raise TireFileError(f'{source}: a tire file is a mapping, got {got}')
     unknown = set(document) - KNOWN_TOP
     if unknown:
         raise TireFileError(f'{source}: unknown field(s) {_keys(unknown)} '
