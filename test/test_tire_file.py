@@ -51,3 +51,16 @@ def test_save_round_trip_and_no_overwrite(tmp_path):
     assert load_tire(str(path)) == tire
     with pytest.raises(TireFileError, match='exists'):
         save_tire(tire, path)
+
+
+def test_flat_record_round_trip_and_ranges():
+    """A table header's tire record is checked as a tire file is (tire_from_record)."""
+    from tire_shell_ros.tire_file import tire_from_record
+    for name in ('bias_ply_7.50x14', 'belted_7.50x14'):
+        tire = load_tire(name)
+        assert tire_from_record(tire.as_dict()) == tire
+    record = load_tire('bias_ply_7.50x14').as_dict()
+    with pytest.raises(TireFileError, match='shell.outer_radius_m'):
+        tire_from_record(dict(record, outer_radius_m=0.0), source='header')
+    with pytest.raises(TireFileError, match='entries'):
+        tire_from_record({k: v for k, v in record.items() if k != 'KA'})
