@@ -42,6 +42,7 @@ setup(
             'tire_shell_record = tire_shell_ros.ros.record:main',
             'tire_shell_play = tire_shell_ros.ros.play:main',
             'tire_shell_monitor = tire_shell_ros.ros.monitor:main',
+            'tire_shell_sim = tire_shell_ros.sim.sim_node:main',
         ],
     },
 )

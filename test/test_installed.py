@@ -18,7 +18,7 @@ from tire_shell_ros import paths
 
 PACKAGE = 'tire_shell_ros'
 CONSOLE_SCRIPTS = ('tire-shell', 'tire_shell_node', 'tire_shell_wheels', 'tire_shell_record',
-                   'tire_shell_play', 'tire_shell_monitor')
+                   'tire_shell_play', 'tire_shell_monitor', 'tire_shell_sim')
 
 
 def _package_dir():

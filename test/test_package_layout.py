@@ -32,6 +32,8 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip',
     'mcap_ros2': 'python3-mcap-ros2-support-pip',
+    'mujoco': 'python3-mujoco-pip',
+    'nav_msgs': 'nav_msgs',
     'numba': 'python3-numba',
     'numpy': 'python3-numpy',
     'psutil': 'python3-psutil',

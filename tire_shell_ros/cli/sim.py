@@ -1,5 +1,6 @@
 """``tire-shell sim``: a MuJoCo vehicle on four tire nodes, in lockstep on /clock."""
 
+import json
 import sys
 
 from tire_shell_ros.cli.errors import CliError
@@ -69,6 +70,11 @@ def run(args):
     except ValueError as exc:
         raise CliError(str(exc)) from None
     out = sys.stderr if args.json else sys.stdout
-    return run_process(options, label='tire-shell sim: error', print_json=args.json,
+
+    def report(summary):
+        if args.json:
+            print(json.dumps(summary, indent=2), flush=True)
+
+    return run_process(options, label='tire-shell sim: error', report=report,
                        say=lambda line: print(line, file=out, flush=True),
                        args=['tire-shell'])

@@ -473,7 +473,7 @@ def startup_errors():
     return (SimError, VehicleFileError, VehicleModelError, TireFileError, TableError, OSError)
 
 
-def run_process(options, *, label, print_json=False, say=print, make_node=None, args=None):
+def run_process(options, *, label, report=None, say=print, make_node=None, args=None):
     """
     Run the simulation as a ROS process (``node.runner.run``); return the exit code.
 
@@ -483,8 +483,8 @@ def run_process(options, *, label, print_json=False, say=print, make_node=None, 
         Checked values, or ``options(node)`` reading them from the node ``make_node`` made.
     label : str
         Prefix of the one-line errors (``tire-shell sim: error``).
-    print_json : bool
-        Print the summary as JSON on stdout.
+    report : callable, optional
+        ``report(summary)``, with the node still alive (print it, log it).
     say : callable
         Progress lines.
     make_node : callable, optional
@@ -495,7 +495,7 @@ def run_process(options, *, label, print_json=False, say=print, make_node=None, 
     Returns
     -------
     int
-        0; 130 after a stop signal (the summary still printed); 2 for a start-up error.
+        0; 130 after a stop signal (the summary still reported); 2 for a start-up error.
 
     """
     def main(stop):
@@ -503,11 +503,11 @@ def run_process(options, *, label, print_json=False, say=print, make_node=None, 
         try:
             values = options(node) if callable(options) else options
             summary = run_sim(values, stop, say=say, node=node)
+            if report is not None:
+                report(summary)
         finally:
             if node is not None:
                 node.destroy_node()
-        if print_json:
-            print(json.dumps(summary, indent=2), flush=True)
         return 130 if summary['interrupted'] else 0
 
     return run(main, args, label=label, startup_errors=startup_errors())

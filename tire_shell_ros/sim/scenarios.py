@@ -3,11 +3,14 @@ The simulator's scenarios: each one's road and initial state (no ROS here).
 
 - ``settle``: flat road, at rest, released with every tire just touching the road (H = 0) and
   the struts at their design position: the car sinks until the tire loads carry its weight.
+  (Not dropped from higher up: step 0's answers are what shows that every wheel is
+  connected, and a wheel off the road gives none, ``run``.)
 - ``coastdown``: flat road, rolling at a speed (default 120 km/h) from its static equilibrium
   at that speed; no aerodynamic drag and a frictionless road, so only the tires' rolling
   resistance slows it: how rolling resistance is measured on real cars.
 - ``drive``: the same start at speed (default 80 km/h) on a road with a height profile: gentle
-  undulations and a bump every 25 m that can throw a wheel off the road.
+  undulations and a pothole every 25 m (3 cm deep, 0.4 m long) that the rear wheels,
+  the lighter ones, leave the road over for a few steps at 80 km/h.
 
 The static equilibrium of a start at speed is found before the run, by a quiet pre-roll of the
 same model with extra damping on every degree of freedom and the tire's load taken from the
@@ -29,11 +32,12 @@ DEFAULT_SPEED_KMH = {'settle': 0.0, 'coastdown': 120.0, 'drive': 80.0}
 RELAX_DAMPING = 4000.0
 RELAX_SPEED = 1e-7
 RELAX_MAX_S = 10.0
-# The drive road: undulations (wavelength [m], amplitude [m]) and bumps (every, long, high [m]).
-DRIVE_WAVES = ((31.0, 0.012), (11.0, 0.006), (4.3, 0.003))
-DRIVE_BUMP_EVERY_M = 25.0
-DRIVE_BUMP_LENGTH_M = 1.0
-DRIVE_BUMP_HEIGHT_M = 0.02
+# The drive road: undulations (wavelength [m], amplitude [m]) and potholes (every, long, deep
+# [m]).
+DRIVE_WAVES = ((31.0, 0.004), (11.0, 0.002))
+DRIVE_POTHOLE_EVERY_M = 25.0
+DRIVE_POTHOLE_LENGTH_M = 0.4
+DRIVE_POTHOLE_DEPTH_M = 0.03
 DRIVE_SAMPLE_M = 0.05
 DRIVE_LEAD_IN_M = 10.0          # flat road under the car at the start
 
@@ -60,10 +64,11 @@ def drive_road(length_m):
     ramp = np.clip(ahead / 10.0, 0.0, 1.0)        # the undulations fade in over 10 m
     for wavelength, amplitude in DRIVE_WAVES:
         z += ramp * amplitude * np.sin(2 * math.pi * ahead / wavelength)
-    phase = np.mod(ahead, DRIVE_BUMP_EVERY_M) - (DRIVE_BUMP_EVERY_M - DRIVE_BUMP_LENGTH_M)
-    on_bump = (phase >= 0.0) & (ahead > 0.0)
-    z += np.where(on_bump, DRIVE_BUMP_HEIGHT_M / 2
-                  * (1 - np.cos(2 * math.pi * phase / DRIVE_BUMP_LENGTH_M)), 0.0)
+    phase = np.mod(ahead, DRIVE_POTHOLE_EVERY_M) - (DRIVE_POTHOLE_EVERY_M
+                                                     - DRIVE_POTHOLE_LENGTH_M)
+    in_pothole = (phase >= 0.0) & (ahead > 0.0)
+    z -= np.where(in_pothole, DRIVE_POTHOLE_DEPTH_M / 2
+                  * (1 - np.cos(2 * math.pi * phase / DRIVE_POTHOLE_LENGTH_M)), 0.0)
     return Road(x, z)
 
 

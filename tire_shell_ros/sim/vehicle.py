@@ -28,7 +28,8 @@ from tire_shell_ros.sim.road import Road
 # The largest difference between a wheel's contact sphere and the tire's a0 accepted [m]:
 # the contact geom is the tire, so it must have the tire's size.
 RADIUS_TOLERANCE_M = 1e-3
-# A height field sample every this many metres (coupling estimate on a profiled road).
+# A height field sample every this many metres (coupling estimate on a road whose samples are
+# not evenly spaced; evenly spaced ones are the height field's own).
 HFIELD_SPACING_M = 0.02
 # Half-width of the road's height field [m]: wider than any track.
 HFIELD_HALF_WIDTH_M = 3.0
@@ -54,8 +55,13 @@ def _add_road(spec, road, contact):
                                 size=[0.0, 0.0, 1.0], **flags)
         return
     first, last = road.extent_m
-    columns = max(2, int(math.ceil((last - first) / HFIELD_SPACING_M)) + 1)
-    x = np.linspace(first, last, columns)
+    steps = np.diff(road.x_m)
+    if np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):
+        x = road.x_m                 # evenly spaced: the height field is the road itself
+    else:
+        columns = max(2, int(math.ceil((last - first) / HFIELD_SPACING_M)) + 1)
+        x = np.linspace(first, last, columns)
+    columns = x.size
     z = road.height(x)
     low, high = float(z.min()), float(z.max())
     span = max(high - low, 1e-6)
@@ -104,6 +110,8 @@ class Vehicle:
             geom.contype = geom.conaffinity = 1 if self.contact else 0
             geom.condim = 1                   # frictionless: the report's road
         mj_spec.option.timestep = float(step_s)
+        # step() splits mj_step in two, which is exact for the Euler integrator only.
+        mj_spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
         try:
             self.model = mj_spec.compile()
         except Exception as exc:
@@ -246,20 +254,38 @@ class Vehicle:
         self.data.xfrc_applied[self.bodies, :3] = world
 
     def contact_loads(self):
-        """MuJoCo's normal contact force on each wheel [N] (coupling ``estimate``)."""
+        """
+        Return MuJoCo's normal contact force on each wheel now [N] (coupling ``estimate``).
+
+        The constraint forces of this state are solved here, with the tire forces still
+        applied from the step before (this step's come back from the nodes in answer to these
+        loads); ``step`` solves them again with this step's.
+        """
+        model, data = self.model, self.data
+        mujoco.mj_fwdActuation(model, data)
+        mujoco.mj_fwdAcceleration(model, data)
+        mujoco.mj_fwdConstraint(model, data)
         loads = np.zeros(self.n)
-        data, force, wheel_of = self.data, self._contact_force, self._geom_wheel
+        force, wheel_of = self._contact_force, self._geom_wheel
         for i in range(data.ncon):
             contact = data.contact[i]
             k = wheel_of.get(contact.geom1, wheel_of.get(contact.geom2))
             if k is not None:
-                mujoco.mj_contactForce(self.model, data, i, force)
+                mujoco.mj_contactForce(model, data, i, force)
                 loads[k] += force[0]
         return loads
 
     def step(self, omega_rad_s=None):
-        """Advance one time step; the wheels turn by ``omega_rad_s`` * step (JointState angle)."""
-        mujoco.mj_step(self.model, self.data)
+        """
+        Advance one time step; the wheels turn by ``omega_rad_s`` * step (JointState angle).
+
+        ``mj_step`` split in two (exact for MuJoCo's Euler integrator): ``mj_step2`` applies
+        the forces set for this state and integrates; ``mj_step1`` then computes the new
+        state's positions and velocities, so what the wheels are asked next (and every
+        position or velocity read here) is the state after the step, not before it.
+        """
+        mujoco.mj_step2(self.model, self.data)
+        mujoco.mj_step1(self.model, self.data)
         if omega_rad_s is not None:
             self.angles_rad += np.asarray(omega_rad_s) * self.step_s
 
