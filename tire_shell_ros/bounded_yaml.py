@@ -140,7 +140,23 @@ def load_bounded_yaml(path, *, limit_bytes, max_depth=MAX_DEPTH, max_nodes=MAX_N
         Any problem, in one line that says what (the caller adds the file's name).
 
     """
-    data = read_bounded(path, limit_bytes)
+    return parse_bounded_yaml(read_bounded(path, limit_bytes), max_depth=max_depth,
+                              max_nodes=max_nodes)
+
+
+def parse_bounded_yaml(data, *, max_depth=MAX_DEPTH, max_nodes=MAX_NODES):
+    """
+    Parse one YAML document from ``data`` (bytes or str, already size-checked) within limits.
+
+    The parsing half of :func:`load_bounded_yaml`, for YAML that comes inside another file
+    (a bag's in-file metadata record, its channels' QoS profile text).
+
+    Raises
+    ------
+    YamlRefused
+        Any problem, in one line that says what.
+
+    """
     loader = None
     try:
         # The reader decodes (and checks) the first bytes as it is made: inside the try.

@@ -29,7 +29,7 @@ import stat
 import tempfile
 from typing import Any, BinaryIO
 
-from tire_shell_ros.bag.errors import BagExistsError, BagPathError, BagWriteError
+from tire_shell_ros.bag.errors import BagExistsError, BagFormatError, BagPathError, BagWriteError
 from tire_shell_ros.quoting import quote
 
 METADATA_FILE = 'metadata.yaml'
@@ -62,15 +62,17 @@ def member(folder: Path, name: Any, where: Path) -> pathlib.Path:
 
     Raises
     ------
+    BagFormatError
+        If ``name`` is not a string (a malformed ``metadata.yaml``).
     BagPathError
-        If ``name`` is not a string, is absolute, has a ``..`` part or a NUL, or resolves
-        (through links) outside ``folder``.
+        If ``name`` is absolute, has a ``..`` part or a NUL, or resolves (through links)
+        outside ``folder``.
     FileNotFoundError
         If it stays inside but is not there (the caller words that).
 
     """
     if not isinstance(name, str) or not name:
-        raise BagPathError(f'{where}: lists a file name that is not a string: {quote(name)}')
+        raise BagFormatError(f'{where}: lists a file name that is not a string: {quote(name)}')
     pure = pathlib.PurePosixPath(name)
     if '\x00' in name or pure.is_absolute() or pathlib.PurePath(name).is_absolute():
         raise BagPathError(f'{where}: lists {quote(name)}, an absolute path: a bag names only '
@@ -96,12 +98,17 @@ def check_inside(folder: Path, path: pathlib.Path, where: Path) -> pathlib.Path:
     root = os.path.realpath(folder)
     real = os.path.realpath(path)
     if not _inside(root, real):
-        raise BagPathError(f'{where}: {quote(str(path))} resolves to {quote(real)}, outside '
-                           'the bag folder (a link that leaves it): refused')
+        raise BagPathError(f'{where}: {_shown(path)} resolves to {_shown(real)}, outside the '
+                           'bag folder (a link that leaves it): refused')
     mode = os.stat(real).st_mode   # FileNotFoundError for a dangling link
     if not stat.S_ISREG(mode):
-        raise BagPathError(f'{where}: {quote(str(path))} is not a regular file')
+        raise BagPathError(f'{where}: {_shown(path)} is not a regular file')
     return path
+
+
+def _shown(path: Path) -> str:
+    """Show a path in an error text: whole (at most PATH_MAX), escaped to one line."""
+    return quote(os.fspath(path), limit=4096)
 
 
 # -- writing: every file new -------------------------------------------------------------------

@@ -4,8 +4,9 @@ The limits a bag is read within: one place, so docs/reliability.md can list them
 A bag is a file anyone can hand the tools, so nothing in it is trusted to size an allocation:
 a 1 MB chunk can declare (or expand to) gigabytes, a 400-byte YAML can expand to megabytes
 through aliases. Each limit here is checked before the allocation it bounds; exceeding one
-raises :class:`~tire_shell_ros.bag.errors.BagLimitError` (or, for YAML, a
-:class:`~tire_shell_ros.bag.errors.BagFormatError`) naming the file, the byte and the limit.
+raises :class:`~tire_shell_ros.bag.errors.BagLimitError` (a chunk: naming the file, the byte
+and the limit) or a :class:`~tire_shell_ros.bag.errors.BagFormatError` (YAML: naming the
+file and what is over).
 """
 
 MIB = 1024 * 1024
@@ -18,10 +19,11 @@ MIB = 1024 * 1024
 # ``--max-chunk-bytes``.
 MAX_CHUNK_BYTES = 256 * MIB
 
-# metadata.yaml, and the rosbag2 metadata record inside a file [bytes]. A bag of 1000 topics
-# split into 1000 files writes about 0.8 MB.
-MAX_METADATA_BYTES = 16 * MIB
-
-# Nesting depth of any YAML a bag holds (metadata.yaml, the in-file record, QoS profile text);
-# rosbag2 writes 6 levels.
-MAX_YAML_DEPTH = 32
+# metadata.yaml, the rosbag2 metadata record inside a file, a channel's QoS text [bytes], and
+# their YAML entries (each key, value and list item). Every entry costs PyYAML a node object,
+# so the entries bound a parse: about 70 MB and 2 s at the limit, measured. A topic takes about
+# 40 entries and 600 bytes, a file 10 entries: 1000 topics in 1000 files is 50 000 entries.
+# Anchors, aliases and nesting deeper than bounded_yaml.MAX_DEPTH (32; rosbag2 writes 6) are
+# refused (bounded_yaml, the tire files' reader too).
+MAX_METADATA_BYTES = 4 * MIB
+MAX_METADATA_NODES = 100_000

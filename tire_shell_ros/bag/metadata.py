@@ -6,17 +6,19 @@ Jazzy writes QoS policies as lower-case names (``keep_last``, ``reliable``...) b
 same list dumped to a YAML string). Older bags (version <= 8) use the rmw enum integers; both are
 read here and normalized to the names.
 
-A bag's YAML is read with ``safe_yaml.load`` (no aliases, bounded depth and size), and the
-fields the tools use are checked for their shape (:func:`check_bag_info`) before anything
-reads them, so a malformed ``metadata.yaml`` is refused with the field it gets wrong.
+A bag's YAML is read with ``bounded_yaml`` (no anchors or aliases, bounded size, depth and
+entries: ``limits``), and the fields the tools use are checked for their shape
+(:func:`check_bag_info`) before anything reads them, so a malformed ``metadata.yaml`` is
+refused with the field it gets wrong.
 """
 
 import pathlib
 
 import yaml
 
-from tire_shell_ros.bag import folder, limits, safe_yaml
+from tire_shell_ros.bag import folder, limits
 from tire_shell_ros.bag.errors import BagFormatError
+from tire_shell_ros.bounded_yaml import load_bounded_yaml, parse_bounded_yaml, YamlRefused
 from tire_shell_ros.quoting import quote
 
 METADATA_VERSION = 9
@@ -108,9 +110,9 @@ def parse_qos_profiles(value, where='offered_qos_profiles'):
         return []
     if isinstance(value, str):
         try:
-            value = safe_yaml.load(value)
-        except safe_yaml.UnsafeYamlError as exc:
-            raise BagFormatError(f'{where}: offered_qos_profiles is not YAML: {exc}') from None
+            value = _parse(value)
+        except YamlRefused as exc:
+            raise BagFormatError(f'{where}: offered_qos_profiles: {exc}') from None
     if not isinstance(value, list):
         return []
     profiles = []
@@ -294,9 +296,17 @@ def check_bag_info(info, where):
     return info
 
 
+def _parse(text):
+    """Parse YAML found inside a bag (``YamlRefused`` over the limits)."""
+    if len(text) > limits.MAX_METADATA_BYTES:
+        raise YamlRefused(f'{len(text)} bytes, more than the {limits.MAX_METADATA_BYTES}-byte '
+                          'limit')
+    return parse_bounded_yaml(text, max_nodes=limits.MAX_METADATA_NODES)
+
+
 def parse_bag_info(text, where):
     """
-    Parse rosbag2 metadata YAML (a file's, or the in-file record's) and check its shape.
+    Parse rosbag2 metadata YAML (the in-file record's) and check its shape.
 
     Returns
     -------
@@ -307,13 +317,18 @@ def parse_bag_info(text, where):
     Raises
     ------
     BagFormatError
-        If the text is not YAML, holds aliases, is too deep or too long, or is not rosbag2's.
+        If the text is not YAML, holds anchors or aliases, is too deep, too long or has too
+        many entries (``limits``), or is not rosbag2's.
 
     """
     try:
-        data = safe_yaml.load(text, max_bytes=limits.MAX_METADATA_BYTES)
-    except safe_yaml.UnsafeYamlError as exc:
-        raise BagFormatError(f'{where}: not YAML: {exc}') from None
+        data = _parse(text)
+    except YamlRefused as exc:
+        raise BagFormatError(f'{where}: {exc}') from None
+    return _bag_info(data, where)
+
+
+def _bag_info(data, where):
     if isinstance(data, dict) and 'rosbag2_bagfile_information' in data:
         data = data['rosbag2_bagfile_information']
         if not isinstance(data, dict):
@@ -327,8 +342,8 @@ def read_metadata_yaml(path):
     """
     Read a ``metadata.yaml`` (any version) and return its inner mapping, shape checked.
 
-    At most ``limits.MAX_METADATA_BYTES`` are read; the file must not be a link that leaves
-    its folder (checked by the caller, ``folder.member``).
+    At most ``limits.MAX_METADATA_BYTES`` are read (``bounded_yaml``); the file must not be a
+    link that leaves its folder (checked by the caller, ``folder.check_inside``).
 
     Raises
     ------
@@ -338,11 +353,11 @@ def read_metadata_yaml(path):
     """
     path = pathlib.Path(path)
     try:
-        with open(path, 'rb') as stream:
-            text = stream.read(limits.MAX_METADATA_BYTES + 1)
-    except OSError as exc:
-        raise BagFormatError(f'{path}: cannot read: {exc.strerror or exc}') from None
-    return parse_bag_info(text, path)
+        data = load_bounded_yaml(path, limit_bytes=limits.MAX_METADATA_BYTES,
+                                 max_nodes=limits.MAX_METADATA_NODES)
+    except YamlRefused as exc:
+        raise BagFormatError(f'{path}: {exc}') from None
+    return _bag_info(data, path)
 
 
 def file_names(info):

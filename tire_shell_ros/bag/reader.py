@@ -241,6 +241,7 @@ class BagReader:
             raise
 
     def _embedded_metadata(self):
+        """Return the last file's rosbag2 metadata record (it describes the bag), or None."""
         for scan in reversed(self._scans):
             text = scan.metadata.get('rosbag2', {}).get('serialized_metadata')
             if text:
@@ -248,7 +249,7 @@ class BagReader:
                 try:
                     data = md.parse_bag_info(text, where)
                 except BagFormatError:  # a bad embedded record is only advisory
-                    continue
+                    return None
                 self._meta_where = where
                 return data
         return None
