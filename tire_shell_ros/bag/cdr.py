@@ -13,7 +13,11 @@ One module for the live node and for bags, two paths side by side:
   is in another encoding (big endian).
 - validating, many messages (:func:`decode_float64`, :func:`decode_joint_velocity`): what
   offline processing calls on a bag's topic. Either endianness; a malformed message raises
-  :class:`~tire_shell_ros.bag.errors.BagFormatError` naming the message.
+  :class:`~tire_shell_ros.bag.errors.BagFormatError` naming the message, or with
+  ``strict=False`` is marked in a ``valid`` mask (NaN value): ``tire-shell process`` follows
+  the node, for which a malformed message is the sender's fault (condition
+  ``malformed_input``: no output from it, cleared by the next good message). A JointState is
+  malformed where the node's scan finds it so (little endian goes through that same scan).
 
 Layout (plain CDR, XCDR1; alignment counted from the end of the 4-byte encapsulation header,
 ``00 01 00 00`` little endian, ``00 00 00 00`` big endian): std_msgs/Float64 is the header and
@@ -29,6 +33,7 @@ import numpy as np
 
 from tire_shell_ros.bag import cdr_scan
 from tire_shell_ros.bag.errors import BagFormatError
+from tire_shell_ros.quoting import quote
 
 CDR_LE = b'\x00\x01\x00\x00'
 CDR_BE = b'\x00\x00\x00\x00'
@@ -93,7 +98,12 @@ def read_joint_velocity(data, joint):
 
 # -- validating path: many messages, either endianness, errors name the message -------------------
 
-def decode_float64(datas, where='messages'):
+def _float64_valid(data):
+    """Tell whether one message is a std_msgs/Float64 the node reads: plain CDR, >= 12 bytes."""
+    return len(data) >= 12 and data[0] == 0 and data[1] in (0, 1)
+
+
+def decode_float64(datas, where='messages', strict=True):
     """
     Decode std_msgs/Float64 CDR messages into a float64 array.
 
@@ -103,45 +113,54 @@ def decode_float64(datas, where='messages'):
         Serialized messages (e.g. from :meth:`BagReader.read_topic`).
     where : str
         Named in the error message (e.g. the bag and topic).
+    strict : bool
+        Raise on a malformed message (default); with False, return a mask instead (the node's
+        rule: a malformed message is the sender's fault and gives no output).
+
+    Returns
+    -------
+    values : ndarray of float
+        One value per message; NaN where a message is malformed (``strict=False``).
+    valid : ndarray of bool
+        Only with ``strict=False``: whether each message is a Float64 (plain CDR, either
+        endianness, at least 12 bytes).
 
     Raises
     ------
     BagFormatError
-        If a message is not a 12-byte Float64 CDR message.
+        With ``strict``, if a message is not a Float64 CDR message.
 
     """
     count = len(datas)
-    if count == 0:
-        return np.zeros(0)
     joined = b''.join(datas)
-    headers_ok = len(joined) == 12 * count and bool(np.all(
-        np.frombuffer(joined, dtype=np.uint8).reshape(count, 12)[:, :2]
-        == np.frombuffer(CDR_LE[:2], dtype=np.uint8)))
-    if not headers_ok:
-        for i, data in enumerate(datas):
-            if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-                raise BagFormatError(f'{where}: message {i} is not plain CDR (encapsulation '
-                                     f'header {bytes(data[:4])!r})')
     if len(joined) == 12 * count:
-        packed = np.frombuffer(joined, dtype=_FLOAT64_DTYPE)
-        headers = np.frombuffer(joined, dtype=np.uint8).reshape(count, 12)[:, :4]
-        little = headers[:, 1] == 1
-        if bool(np.all(little)):
-            return packed['data'].copy()
-    values = np.empty(count)
+        # The common case, vectorized: every message 12 bytes, little endian.
+        heads = np.frombuffer(joined, dtype=np.uint8).reshape(count, 12)[:, :2]
+        if bool(np.all((heads[:, 0] == 0) & (heads[:, 1] == 1))):
+            values = np.frombuffer(joined, dtype=_FLOAT64_DTYPE)['data'].copy()
+            return values if strict else (values, np.ones(count, dtype=bool))
+    values = np.full(count, np.nan)
+    valid = np.zeros(count, dtype=bool)
     for i, data in enumerate(datas):
-        if len(data) < 12:
-            raise BagFormatError(f'{where}: message {i} has {len(data)} bytes, not a Float64')
-        fmt = '<d' if data[1] == 1 else '>d'
-        values[i] = struct.unpack_from(fmt, data, 4)[0]
-    return values
+        if not _float64_valid(data):
+            if strict:
+                raise BagFormatError(f'{where}: message {i} is not a std_msgs/Float64: '
+                                     f'{float64_problem(data)}')
+            continue
+        valid[i] = True
+        values[i] = struct.unpack_from('<d' if data[1] == 1 else '>d', data, 4)[0]
+    return values if strict else (values, valid)
 
 
-def _joint_velocity(data, joint):
-    """(stamp [ns] or 0, velocity of ``joint`` or NaN, joint found) of one JointState message."""
+def float64_problem(data):
+    """Say why ``data`` is not a std_msgs/Float64 (for error and condition texts)."""
     if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-        raise ValueError(f'not plain CDR (encapsulation header {bytes(data[:4])!r})')
-    end = '<' if data[1] == 1 else '>'
+        return f'not plain CDR (encapsulation header {quote(bytes(data[:4]))})'
+    return f'{len(data)} bytes, a Float64 needs 12'
+
+
+def _joint_velocity_big_endian(data, joint):
+    """(stamp [ns] or 0, velocity or NaN, found) of a big-endian JointState; ValueError if bad."""
     body = memoryview(data)[4:]
     pos = 0
 
@@ -153,7 +172,7 @@ def _joint_velocity(data, joint):
         nonlocal pos
         if pos + size > len(body):
             raise ValueError(f'truncated at byte {pos + 4} of {len(data)}')
-        value = struct.unpack_from(end + fmt, body, pos)
+        value = struct.unpack_from('>' + fmt, body, pos)
         pos += size
         return value
 
@@ -174,17 +193,17 @@ def _joint_velocity(data, joint):
     string()                                   # frame_id
     align(4)
     (count,) = take('I', 4)                    # name: sequence<string>
-    if count > len(body):
+    if count * 5 > len(body) - pos:            # each name takes at least 5 bytes
         raise ValueError(f'{count} joint names cannot fit in {len(data)} bytes')
     names = [string() for _ in range(count)]
     sequences = []
-    for _field in ('position', 'velocity'):    # sequence<double> each
+    for field in ('position', 'velocity', 'effort'):    # sequence<double> each
         align(4)
         (n,) = take('I', 4)
         if n:
             align(8)
             if pos + 8 * n > len(body):
-                raise ValueError(f'{_field} of {n} doubles runs past the end')
+                raise ValueError(f'{field} of {n} doubles runs past the end')
         sequences.append((pos, n))
         advance(8 * n)
     stamp = sec * 1_000_000_000 + nanosec
@@ -195,10 +214,36 @@ def _joint_velocity(data, joint):
     start, n = sequences[1]
     if index >= n:
         return stamp, float('nan'), False
-    return stamp, struct.unpack_from(end + 'd', body, start + 8 * index)[0], True
+    return stamp, struct.unpack_from('>d', body, start + 8 * index)[0], True
 
 
-def decode_joint_velocity(datas, joint, where='messages'):
+def _joint_velocity(data, joint, key):
+    """
+    Read one JointState: (stamp [ns] or 0, velocity or NaN, found), as the node reads it.
+
+    Little endian goes through the node's own scan (``cdr_scan``), so a message is malformed
+    offline exactly where it is live; big endian, which the node hands to rclpy, through a
+    reader of the same rules.
+
+    Raises
+    ------
+    ValueError
+        Saying what is wrong, if the message is not a well-formed JointState.
+
+    """
+    status, sec, nanosec, velocity, at = cdr_scan.scan_joint_state(data, key)
+    if status == cdr_scan.FOUND:
+        return sec * 1_000_000_000 + nanosec, velocity, True
+    if status == cdr_scan.ABSENT:
+        return sec * 1_000_000_000 + nanosec, float('nan'), False
+    if status == cdr_scan.MALFORMED:
+        raise ValueError(f'{len(data)} bytes, a length at byte {at} runs past the end')
+    if len(data) < 4 or data[0] != 0 or data[1] != 0:
+        raise ValueError(f'not plain CDR (encapsulation header {quote(bytes(data[:4]))})')
+    return _joint_velocity_big_endian(data, joint)
+
+
+def decode_joint_velocity(datas, joint, where='messages', strict=True):
     """
     Decode sensor_msgs/JointState CDR messages: header stamps and one joint's velocity.
 
@@ -210,30 +255,39 @@ def decode_joint_velocity(datas, joint, where='messages'):
         Joint whose ``velocity`` entry to take (by its index in ``name``, as the node does).
     where : str
         Named in the error message.
+    strict : bool
+        Raise on a malformed message (default); with False, return a mask instead.
 
     Returns
     -------
     stamps_ns : ndarray of int64
-        ``header.stamp`` [ns]; 0 where the stamp is zero (not set).
+        ``header.stamp`` [ns]; 0 where the stamp is zero (not set) or the message malformed.
     velocity : ndarray of float
         The joint's velocity [rad/s]; NaN where the message has no velocity for it.
     found : ndarray of bool
         Whether the message had a velocity for the joint.
+    valid : ndarray of bool
+        Only with ``strict=False``: whether each message is a well-formed JointState.
 
     Raises
     ------
     BagFormatError
-        If a message is not a well-formed little- or big-endian CDR JointState.
+        With ``strict``, if a message is not a well-formed little- or big-endian CDR
+        JointState.
 
     """
     count = len(datas)
+    key = joint.encode('utf-8')
     stamps = np.zeros(count, dtype=np.int64)
     velocity = np.full(count, np.nan)
     found = np.zeros(count, dtype=bool)
+    valid = np.ones(count, dtype=bool)
     for i, data in enumerate(datas):
         try:
-            stamps[i], velocity[i], found[i] = _joint_velocity(data, joint)
-        except (ValueError, struct.error) as exc:
-            raise BagFormatError(f'{where}: message {i} is not a sensor_msgs/JointState: '
-                                 f'{exc}') from None
-    return stamps, velocity, found
+            stamps[i], velocity[i], found[i] = _joint_velocity(data, joint, key)
+        except (ValueError, struct.error, OverflowError) as exc:
+            if strict:
+                raise BagFormatError(f'{where}: message {i} is not a sensor_msgs/JointState: '
+                                     f'{exc}') from None
+            valid[i] = False
+    return (stamps, velocity, found) if strict else (stamps, velocity, found, valid)

@@ -5,8 +5,9 @@ Every record is ``opcode (u8) | length (u64) | body``; integers are little endia
 ``u32 length | UTF-8``, byte arrays ``u32`` (or ``u64`` for chunk records) ``length | bytes``.
 The writer (bag/writer.py) frames its records with the encoders here, chunk and summary
 included; the reader and repair (bag/reader.py, bag/repair.py) see a file through
-:class:`FileScan`. This module knows MCAP only: rosbag2's layout on top of it (metadata.yaml,
-QoS and type-hash channel metadata, file splitting) is theirs.
+:class:`FileScan`; the chunk codecs are bag/compression.py's. This module knows MCAP only:
+rosbag2's layout on top of it (metadata.yaml, QoS and type-hash channel metadata, file
+splitting) is theirs.
 
 Why hand-written and not the ``mcap`` library (which the tests use as an independent reader
 and writer): the writer closes a chunk by time as well as by size and hands it to the operating
@@ -36,8 +37,8 @@ import zlib
 import numpy as np
 
 from tire_shell_ros.bag import limits
-from tire_shell_ros.bag.errors import BagError, BagFormatError, BagLimitError
-from tire_shell_ros.quoting import quote
+from tire_shell_ros.bag.compression import decompress
+from tire_shell_ros.bag.errors import BagFormatError
 
 MAGIC = b'\x89MCAP0\r\n'
 
@@ -69,8 +70,6 @@ U64 = struct.Struct('<Q')
 # The same message head as a numpy record, for writing many messages at once.
 MESSAGE_HEAD_DTYPE = np.dtype([('op', 'u1'), ('length', '<u8'), ('channel', '<u2'),
                                ('sequence', '<u4'), ('log', '<u8'), ('pub', '<u8')])
-# Chunk compressions a writer may choose ('none' is stored as the empty string).
-COMPRESSIONS = ('zstd', 'lz4', 'none')
 
 # -- encoding -----------------------------------------------------------------------------------
 
@@ -239,81 +238,6 @@ def summary_and_footer(summary_start, groups):
     footer = footer_head(summary_start, position)
     crc = zlib.crc32(footer, zlib.crc32(summary))
     return summary + footer + U32.pack(crc) + MAGIC
-
-
-# -- compression --------------------------------------------------------------------------------
-
-def compressor(compression, level=None):
-    """
-    Return (the chunk record's compression string, a compress function or None).
-
-    Raises
-    ------
-    BagError
-        For a compression not in :data:`COMPRESSIONS`.
-
-    """
-    if compression == 'zstd':
-        import zstandard
-        ctx = zstandard.ZstdCompressor(level=3 if level is None else level)
-        return 'zstd', ctx.compress
-    if compression == 'lz4':
-        import lz4.frame
-
-        def compress(data):
-            return lz4.frame.compress(data, compression_level=0 if level is None else level)
-        return 'lz4', compress
-    if compression in ('none', '', None):
-        return '', None
-    raise BagError(f'unknown compression {compression!r}; choose one of {", ".join(COMPRESSIONS)}')
-
-
-def decompress(compression, data, size, where, limit=limits.MAX_CHUNK_BYTES):
-    """
-    Decompress a chunk's records (``size`` bytes uncompressed), never past ``size``.
-
-    The declared size is checked against ``limit`` before anything is allocated, and the codec
-    is told to stop there: zstd's own frame header must agree with ``size`` (or say nothing,
-    and then ``max_output_size`` bounds the output); lz4 is read with ``max_length``. A chunk
-    that expands beyond what it declares is corrupt, not a reason to allocate more.
-
-    Raises
-    ------
-    BagLimitError
-        If ``size`` is over ``limit``.
-    BagFormatError
-        Naming ``where``, if the codec fails, is unknown, or the output is not ``size`` bytes.
-
-    """
-    if size > limit:
-        raise BagLimitError(
-            f'{where}: declares {size} bytes uncompressed, over the limit of {limit} bytes '
-            '(a trusted bag with larger chunks is read with --max-chunk-bytes)')
-    if compression == '':
-        return bytes(data)
-    try:
-        if compression == 'zstd':
-            import zstandard
-            declared = zstandard.frame_content_size(data)
-            if declared not in (-1, size):
-                raise BagFormatError(f'{where}: its zstd frame declares {declared} bytes, the '
-                                     f'chunk {size}')
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=max(size, 1))
-        if compression == 'lz4':
-            import lz4.frame
-            decompressor = lz4.frame.LZ4FrameDecompressor()
-            records = decompressor.decompress(data, max_length=size + 1)
-            if len(records) > size or not decompressor.eof:
-                raise BagFormatError(
-                    f'{where}: lz4 frame ' + ('expands beyond' if len(records) > size
-                                              else 'ends before')
-                    + f' the {size} bytes the chunk declares')
-            return records
-    except BagFormatError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any codec failure is a corrupt chunk
-        raise BagFormatError(f'{where}: cannot decompress {compression} chunk: {exc}') from None
-    raise BagFormatError(f'{where}: unsupported chunk compression {quote(compression)}')
 
 
 # -- scanning -----------------------------------------------------------------------------------
@@ -659,10 +583,12 @@ class FileScan:
             datas.append(bytes(buf[pos + MESSAGE_HEAD_SIZE:pos + 9 + length]))
         if not times:
             return None
-        times = np.asarray(times, dtype=np.int64)
+        # u64 in the file; as int64 like the indexed path (a time past 2^63 is nonsense anyway).
+        times = np.asarray(times, dtype=np.uint64).astype(np.int64)
         order = np.argsort(times, kind='stable')
         return (np.asarray(chans, dtype=np.int64)[order], times[order],
-                np.asarray(pubs, dtype=np.int64)[order], [datas[i] for i in order])
+                np.asarray(pubs, dtype=np.uint64).astype(np.int64)[order],
+                [datas[i] for i in order])
 
     def count(self, source):
         """Messages per channel id in a source."""

@@ -72,7 +72,9 @@ def encode_wrench_stamped(stamps_ns, frame_id, force_xyz, torque_xyz, as_rows=Fa
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     values = np.concatenate([np.asarray(force_xyz, float).reshape(-1, 3),
                              np.asarray(torque_xyz, float).reshape(-1, 3)], axis=1)
-    rows = np.frombuffer(template * len(stamps), dtype=np.uint8).reshape(len(stamps), -1).copy()
+    # Shapes spelled out: reshape(0, -1) cannot tell the row size of no rows.
+    rows = np.frombuffer(template * len(stamps), dtype=np.uint8).reshape(
+        len(stamps), len(template)).copy()
     _write_stamps(rows, stamp_at, stamps)
     rows[:, values_at:values_at + 48] = values.astype('<f8').view(np.uint8).reshape(-1, 48)
     return rows if as_rows else _split(rows.tobytes(), len(template))
@@ -113,8 +115,9 @@ def encode_multiarray(labels, data, sizes=None, strides=None, data_offset=0, as_
     """
     template, data_at = multiarray_layout(labels, sizes, strides, data_offset)
     values = np.asarray(data, dtype='<f8').reshape(-1, len(labels))
-    rows = np.frombuffer(template * len(values), dtype=np.uint8).reshape(len(values), -1).copy()
-    rows[:, data_at:] = values.view(np.uint8).reshape(len(values), -1)
+    rows = np.frombuffer(template * len(values), dtype=np.uint8).reshape(
+        len(values), len(template)).copy()
+    rows[:, data_at:] = values.view(np.uint8).reshape(len(values), 8 * len(labels))
     return rows if as_rows else _split(rows.tobytes(), len(template))
 
 
@@ -191,7 +194,8 @@ def encode_diagnostic_array(stamp_ns, statuses, frame_id=''):
     """
     buffer = bytearray(CDR_LE)
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    buffer.extend(struct.pack('<iI', sec, nsec))
+    # int32 seconds, wrapped past 2038 as _write_stamps wraps them (a damaged bag's times).
+    buffer.extend(struct.pack('<iI', (sec + 2 ** 31) % 2 ** 32 - 2 ** 31, nsec))
     _cdr_string(buffer, frame_id)
     _pad(buffer, 4)
     buffer.extend(struct.pack('<I', len(statuses)))

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from tire_shell_ros.bag import folder, mcap_format as fmt, metadata as md
+from tire_shell_ros.bag.compression import compressor
 from tire_shell_ros.bag.errors import BagError, BagExistsError, BagWriteError
 from tire_shell_ros.bag.schemas import (
     normalize_type_name,
@@ -114,7 +115,7 @@ class BagWriter:
                  overwrite: bool = False, compression_level: int | None = None,
                  custom_data: dict[str, str] | None = None, fsync: bool = False) -> None:
         self.path = pathlib.Path(bag_dir)
-        self.compression, self._compress = fmt.compressor(compression, compression_level)
+        self.compression, self._compress = compressor(compression, compression_level)
         self.chunk_size = int(chunk_size)
         self.max_chunk_duration_ns = int(max_chunk_duration_ns or 0)
         self.max_bagfile_size = int(max_bagfile_size or 0)
