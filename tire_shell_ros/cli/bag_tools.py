@@ -2,6 +2,7 @@
 
 import json
 
+from tire_shell_ros.cli.bag_info import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
 
 
@@ -18,6 +19,7 @@ def add_arguments(parser):
                         help='do not keep the unfinished originals as .orig')
     repair.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default='zstd')
     repair.add_argument('--json', action='store_true', help='print the report as JSON')
+    add_max_chunk_argument(repair)
 
 
 def run(args):
@@ -26,7 +28,7 @@ def run(args):
     from tire_shell_ros.bag.repair import repair_bag
     try:
         report = repair_bag(args.bag, keep_original=not args.no_keep_original,
-                            compression=args.compression)
+                            compression=args.compression, max_chunk_bytes=args.max_chunk_bytes)
     except BagError as exc:
         raise CliError(str(exc)) from None
     if args.json:
