@@ -164,7 +164,8 @@ def test_rosbags_written_bag_is_processed_and_bad_inputs_are_not_published(tmp_p
     summary = process_bag(tmp_path / 'in', tmp_path / 'out', table)
     assert summary['wheels'] == ['/w']
     assert summary['skipped']['/w'] == {'no_deflection_yet': 0, 'stale_deflection': 0,
-                                        'invalid_input': 2, 'no_solution': 0}
+                                        'invalid_input': 2, 'no_solution': 0,
+                                        'malformed_input': 0}
     from tire_shell_ros.bag import BagReader
     with BagReader(tmp_path / 'out') as reader:
         _t, states = reader.read_topic('/w/tire_state')
@@ -190,7 +191,8 @@ def test_stale_inputs_follow_the_node(tmp_path, table):
                           ProcessOptions(stale_timeout=1.0))
     # deflection ends at 2.4 s: outputs stop once it is older than 1 s (from 3.4 s + 1 ns)
     assert summary['skipped']['/w'] == {'no_deflection_yet': 0, 'stale_deflection': 6,
-                                        'invalid_input': 0, 'no_solution': 0}
+                                        'invalid_input': 0, 'no_solution': 0,
+                                        'malformed_input': 0}
     from tire_shell_ros.bag import BagReader
     with BagReader(tmp_path / 'out') as reader:
         _t, states = reader.read_topic('/w/tire_state')
@@ -274,7 +276,7 @@ def test_joint_state_bag_is_processed_like_the_node(tmp_path, table):
     assert summary['wheels'] == ['/fl']
     assert summary['skipped']['/fl'] == {'no_deflection_yet': 0, 'stale_deflection': 0,
                                          'invalid_input': 0, 'no_solution': 0,
-                                         'joint_missing': 1}
+                                         'joint_missing': 1, 'malformed_input': 0}
     from tire_shell_ros.bag import BagReader
     with BagReader(tmp_path / 'out') as reader:
         assert reader.topics['/fl/joint_states'].msg_type == 'sensor_msgs/msg/JointState'

@@ -19,8 +19,9 @@ README's bad-input table), so the values equal a replay through it:
   time is the JointState's log time;
 - no output where ``output_policy.series_conditions`` finds a condition that stops outputs (no
   deflection yet, a non-finite input, a negative or stale deflection (its age measured from the
-  wheel-speed message), a pressure message <= 0 Pa, a JointState without the wheel joint, no
-  finite solution);
+  wheel-speed message), a pressure message <= 0 Pa, a JointState without the wheel joint, a
+  malformed message in effect (truncated, a wrong CDR header: the sender's fault, the bag is
+  processed all the same), no finite solution);
 - a pressure message older than ``stale_timeout`` gives way to the fallback pressure (the
   ``inflation_pressure`` option, else the tire file's), and the output is flagged STALE_INPUT;
 - inputs outside the table are clamped and flagged OUT_OF_TABLE (never extrapolated);
@@ -35,6 +36,7 @@ import time
 import numpy as np
 
 from tire_shell_ros import output_policy
+from tire_shell_ros.bag import folder, limits
 from tire_shell_ros.bag.cdr import decode_float64, decode_joint_velocity
 from tire_shell_ros.bag.errors import BagError
 from tire_shell_ros.bag.reader import BagReader
@@ -56,6 +58,7 @@ INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
 # The node's default joint_state_topic, relative to its namespace.
 JOINT_STATES = 'joint_states'
 SECOND_NS = 1_000_000_000
+_INT64_MAX = 2 ** 63 - 1   # log times are int64 [ns]: the last second's stamp stays one
 
 
 @dataclasses.dataclass
@@ -121,8 +124,10 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
     ----------
     table : TireTable
         The lookup table.
-    speed, deflection : tuple of (int64 array, float array)
-        (log times [ns], values) of wheel speed [rad/s] and deflection [m].
+    speed, deflection : tuple of (int64 array, float array[, bool array])
+        (log times [ns], values) of wheel speed [rad/s] and deflection [m], and optionally
+        which messages were well formed (a malformed one is condition ``malformed_input``: no
+        output while it is the message in effect, as in the node).
     pressure : tuple or None
         Same for inflation pressure [Pa], or None.
     options : ProcessOptions
@@ -141,21 +146,31 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
         their counts per reason.
 
     """
-    t_speed, omega = speed
-    t_defl, defl = deflection
+    t_speed, omega, speed_valid = _unpack(speed)
+    t_defl, defl, defl_valid = _unpack(deflection)
     stale_ns = int(round(options.stale_timeout * SECOND_NS))
-    i_defl = _latest(t_defl, t_speed)
-    has_defl = i_defl >= 0
-    H = np.where(has_defl, defl[np.maximum(i_defl, 0)], np.nan)
-    defl_stale = has_defl & (t_speed - t_defl[np.maximum(i_defl, 0)] > stale_ns)
+    none = np.zeros(t_speed.shape, dtype=bool)
+    defl_bad = p_bad = none
+    if len(t_defl):
+        i_defl = _latest(t_defl, t_speed)
+        has_defl = i_defl >= 0
+        H = np.where(has_defl, defl[np.maximum(i_defl, 0)], np.nan)
+        defl_stale = has_defl & (t_speed - t_defl[np.maximum(i_defl, 0)] > stale_ns)
+        if defl_valid is not None:
+            defl_bad = has_defl & ~defl_valid[np.maximum(i_defl, 0)]
+    else:                       # no deflection at all: every input waits for one
+        has_defl = defl_stale = none
+        H = np.full(t_speed.shape, np.nan)
     p0 = np.full(t_speed.shape, output_policy.fallback_pressure_Pa(
         options.inflation_pressure, table.tire))
     extra = np.zeros(t_speed.shape, dtype=np.int64)
     fresh = stale = np.zeros(t_speed.shape, dtype=bool)
     topic_p = p0
     if pressure is not None and len(pressure[0]):
-        t_p, values = pressure
+        t_p, values, p_valid = _unpack(pressure)
         i_p = _latest(t_p, t_speed)
+        if p_valid is not None:
+            p_bad = (i_p >= 0) & ~p_valid[np.maximum(i_p, 0)]
         fresh = (i_p >= 0) & (t_speed - t_p[np.maximum(i_p, 0)] <= stale_ns)
         stale = (i_p >= 0) & ~fresh
         topic_p = values[np.maximum(i_p, 0)]
@@ -173,7 +188,8 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
         header_ns = np.where(stamps_ns != 0, stamps_ns, t_speed)
     conditions = output_policy.series_conditions(
         omega, H, has_defl, defl_stale, fresh, stale, topic_p, solved, flags,
-        has_joint=has_joint)
+        has_joint=has_joint, speed_malformed=None if speed_valid is None else ~speed_valid,
+        deflection_malformed=defl_bad, pressure_malformed=p_bad)
     publish = output_policy.published_mask(conditions)
     fields = {name: np.asarray(result[name], dtype=float)[publish] for name in result}
     fields['flags'] = flags[publish]
@@ -189,10 +205,16 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
     }
 
 
+def _unpack(series):
+    """Return (times, values, valid mask or None) of a ``(times, values[, valid])`` series."""
+    return series[0], series[1], series[2] if len(series) > 2 else None
+
+
 # The summary's reasons for inputs without output, each input counted once, the first reason
 # that applies in this order.
 _SKIPPED_REASONS = (
     ('joint_missing', ('joint_missing',)),
+    ('malformed_input', ('malformed_input',)),
     ('no_deflection_yet', ('waiting',)),
     ('stale_deflection', ('stale',)),
     ('invalid_input', ('not_finite', 'negative_deflection', 'pressure_invalid')),
@@ -256,34 +278,39 @@ def diagnostics_messages(ns, out, hardware_id):
     if len(every) == 0:
         return [], []
     start = int(every.min())
-    bins = (every - start) // SECOND_NS
-    n_bins = int(bins.max()) + 1
+    # Only the seconds that hold inputs: a bag spanning years (a damaged log time) costs no
+    # more than one spanning a minute.
+    seconds, bins = np.unique((every - start) // SECOND_NS, return_inverse=True)
+    n_bins = len(seconds)
     conditions = {name: np.bincount(bins[mask], minlength=n_bins)
                   for name, mask in out['conditions'].items()}
-    out_bins = (out['stamps_ns'] - start) // SECOND_NS
-    outputs = np.bincount(out_bins, minlength=n_bins)
-    dropped = np.bincount(bins[~output_policy.published_mask(out['conditions'])],
-                          minlength=n_bins)
-    flags = out['fields']['flags']
+    published = output_policy.published_mask(out['conditions'])
+    outputs = np.bincount(bins[published], minlength=n_bins)
+    dropped = np.bincount(bins[~published], minlength=n_bins)
+    flags_seen = np.zeros(n_bins, dtype=np.int64)   # OR of the published flags per second
+    np.bitwise_or.at(flags_seen, bins[published], out['fields']['flags'])
     name = output_policy.status_name(output_policy.node_fqn(ns))
     times, datas = [], []
-    for index in np.flatnonzero(np.bincount(bins, minlength=n_bins)):
-        inside = out_bins == index
-        seen = int(np.bitwise_or.reduce(flags[inside])) if np.any(inside) else 0
+    for index in range(n_bins):
+        seen = int(flags_seen[index])
         level, message = output_policy.summary_text(
             {key: int(counts[index]) for key, counts in conditions.items()}, seen)
         values = [('outputs', str(int(outputs[index]))), ('dropped', str(int(dropped[index]))),
                   ('flags', ','.join(flag_names(seen)) or 'none')]
-        stamp = start + (int(index) + 1) * SECOND_NS - 1
+        stamp = min(start + (int(seconds[index]) + 1) * SECOND_NS - 1, _INT64_MAX)
         times.append(stamp)
         datas.append(encode_diagnostic_array(stamp, [(level, name, message, hardware_id, values)]))
     return times, datas
 
 
 def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrite=False,
-                progress=None):
+                progress=None, max_chunk_bytes=limits.MAX_CHUNK_BYTES):
     """
     Run the model over a recorded bag and write inputs plus outputs to a new bag.
+
+    The output is written into a staging folder beside ``out_path`` and moved into place only
+    when it is complete (``folder.staged_bag``): a failure, or an interrupt, leaves no partial
+    output, and ``overwrite`` replaces an existing bag only once the new one is whole.
 
     Parameters
     ----------
@@ -300,17 +327,24 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
         Replace ``out_path`` if it exists.
     progress : callable, optional
         Called with one line of text per step.
+    max_chunk_bytes : int
+        Refuse an input chunk declaring more uncompressed bytes (``limits``).
 
     Returns
     -------
     dict
         Summary: wheels, messages read and written, seconds, skipped inputs.
 
+    Raises
+    ------
+    BagError
+        If the input cannot be read (naming the file and byte) or the output written.
+
     """
     options = options or ProcessOptions()
     say = progress or (lambda _text: None)
     started = time.perf_counter()
-    reader = BagReader(in_path)
+    reader = BagReader(in_path, max_chunk_bytes=max_chunk_bytes)
     try:
         try:
             namespaces = wheel_namespaces(reader.topics, wheels)
@@ -323,19 +357,40 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
                            f'<ns>/deflection (std_msgs/Float64); topics: {have}')
         wheel_inputs = {ns: input_topics(reader.topics, ns) for ns in namespaces}
         inputs = [topic for ns in namespaces for topic in wheel_inputs[ns].values()]
-        raw = reader.read_topics(inputs)
-        qos = {topic: reader.topics[topic].offered_qos_profiles for topic in inputs}
-        types = {topic: reader.topics[topic].msg_type for topic in inputs}
+        bag = _Inputs(namespaces, wheel_inputs, inputs, reader.read_topics(inputs),
+                      {topic: reader.topics[topic].offered_qos_profiles for topic in inputs},
+                      {topic: reader.topics[topic].msg_type for topic in inputs})
     finally:
         reader.close()
-    count_in = sum(len(raw[t][1]) for t in inputs)
+    count_in = sum(len(bag.raw[t][1]) for t in inputs)
     say(f'read {count_in} input messages of {len(namespaces)} wheel(s) '
         f'in {time.perf_counter() - started:.2f} s')
     summary = {'wheels': namespaces, 'messages_in': count_in, 'messages_out': 0,
                'skipped': {}}
+    with folder.staged_bag(out_path, overwrite=overwrite) as staging:
+        _write_bag(staging, in_path, table, options, bag, summary, say)
+    summary['seconds'] = time.perf_counter() - started
+    return summary
+
+
+@dataclasses.dataclass
+class _Inputs:
+    """What process read: the wheels, their input topics and the topics' messages."""
+
+    namespaces: list
+    wheel_inputs: dict     # ns -> {leaf: topic}
+    inputs: list           # every input topic, wheel by wheel
+    raw: dict              # topic -> (log times [ns], list of bytes)
+    qos: dict              # topic -> offered QoS profiles
+    types: dict            # topic -> message type
+
+
+def _write_bag(bag_dir, in_path, table, options, bag, summary, say):
+    """Write the inputs and every wheel's outputs into a new bag at ``bag_dir``."""
+    namespaces, wheel_inputs, inputs = bag.namespaces, bag.wheel_inputs, bag.inputs
+    raw, qos, types = bag.raw, bag.qos, bag.types
     level = options.compression_level if options.compression != 'none' else None
-    with BagWriter(out_path, compression=options.compression, compression_level=level,
-                   overwrite=overwrite,
+    with BagWriter(bag_dir, compression=options.compression, compression_level=level,
                    custom_data={'tire_shell_ros.process': f'{in_path}',
                                 'tire': table.tire.name, 'loss_law': table.loss_law}) as writer:
         for topic in inputs:
@@ -351,13 +406,15 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
                 times, datas = raw[topic]
                 order = np.argsort(times, kind='stable')
                 datas = [datas[i] for i in order]
+                # A malformed message is the sender's fault, as in the node: it gives no
+                # output (condition malformed_input) and the bag is processed all the same.
                 if types[topic] == JOINT_STATE:
-                    stamps_ns, values, found = decode_joint_velocity(
-                        datas, options.joint_for(ns), where=topic)
+                    stamps_ns, values, found, valid = decode_joint_velocity(
+                        datas, options.joint_for(ns), where=topic, strict=False)
                     joint = (stamps_ns, found)
                 else:
-                    values = decode_float64(datas, where=topic)
-                series[leaf] = (np.asarray(times)[order], values)
+                    values, valid = decode_float64(datas, where=topic, strict=False)
+                series[leaf] = (np.asarray(times, dtype=np.int64)[order], values, valid)
             out = wheel_outputs(table, series['wheel_speed'], series['deflection'],
                                 series.get('inflation_pressure'), options, joint=joint)
             stamps, fields = out['stamps_ns'], out['fields']
@@ -382,5 +439,3 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
         for times, datas in diagnostics:
             writer.write_batch('/diagnostics', times, datas)
             summary['messages_out'] += len(datas)
-    summary['seconds'] = time.perf_counter() - started
-    return summary

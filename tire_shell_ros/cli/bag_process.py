@@ -1,8 +1,10 @@
 """``tire-shell process IN -o OUT``: the node's outputs from a recorded bag, offline."""
 
 import math
+import os
 import pathlib
 
+from tire_shell_ros.cli.bag_info import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model import LOSS_LAWS
 
@@ -38,7 +40,9 @@ def add_arguments(parser):
     parser.add_argument('--no-diagnostics', action='store_true',
                         help='do not write /diagnostics')
     parser.add_argument('--overwrite', action='store_true',
-                        help='replace OUT if it exists (never the default)')
+                        help='replace OUT if it exists (never the default), once the new bag '
+                             'is complete')
+    add_max_chunk_argument(parser)
 
 
 def run(args):
@@ -52,7 +56,7 @@ def run(args):
         # --overwrite empties the output folder first: that would delete the input.
         raise CliError(f'the input {args.bag} is (inside) the output {args.output}: '
                        'write the output bag somewhere else')
-    if pathlib.Path(args.output).exists() and not args.overwrite:
+    if os.path.lexists(args.output) and not args.overwrite:
         raise CliError(f'{args.output} exists; pass --overwrite to replace it')
     if not args.stale_timeout > 0:
         raise CliError('--stale-timeout must be > 0')
@@ -71,7 +75,7 @@ def run(args):
                              diagnostics=not args.no_diagnostics, wheel_joint=args.wheel_joint)
     try:
         summary = process_bag(args.bag, args.output, table, options, wheels=args.topics,
-                              overwrite=args.overwrite,
+                              overwrite=args.overwrite, max_chunk_bytes=args.max_chunk_bytes,
                               progress=lambda m: print(f'process: {m}', flush=True))
     except BagError as exc:
         raise CliError(str(exc))
