@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 
+from tire_shell_ros.bag import limits
 from tire_shell_ros.bag.cdr import decode_float64
 from tire_shell_ros.bag.errors import BagFormatError
 from tire_shell_ros.bag.reader import BagReader
@@ -31,7 +32,7 @@ def _wheel_of(topic):
     return ns, leaf
 
 
-def read_bag_series(path):
+def read_bag_series(path, max_chunk_bytes=limits.MAX_CHUNK_BYTES):
     """
     Read every wheel's inputs and outputs from a bag.
 
@@ -39,6 +40,8 @@ def read_bag_series(path):
     ----------
     path : path-like
         Bag folder or .mcap file.
+    max_chunk_bytes : int
+        Refuse a chunk declaring more uncompressed bytes (``bag.limits``).
 
     Returns
     -------
@@ -46,7 +49,7 @@ def read_bag_series(path):
         Sorted by namespace; wheels with neither inputs nor outputs are left out.
 
     """
-    with BagReader(path) as reader:
+    with BagReader(path, max_chunk_bytes=max_chunk_bytes) as reader:
         wanted = {t: i for t, i in reader.topics.items()
                   if _wheel_of(t)[1] in ('wheel_speed', 'deflection', 'tire_state',
                                          'tire_wrench', 'patch_edges')}
@@ -65,7 +68,9 @@ def read_bag_series(path):
         t_s = (np.asarray(times, dtype=np.int64) - start_ns) * 1e-9
         msg_type = wanted[topic].msg_type
         if leaf in ('wheel_speed', 'deflection') and msg_type == FLOAT64:
-            wheel.inputs[leaf] = (t_s, decode_float64(datas, where=topic))
+            # A malformed input message is left out of the plot, as the node skips it.
+            values, valid = decode_float64(datas, where=topic, strict=False)
+            wheel.inputs[leaf] = (t_s[valid], values[valid])
         elif leaf in ('tire_state', 'patch_edges'):
             labels, values = decode_multiarray(datas, where=topic)
             for i, label in enumerate(labels):

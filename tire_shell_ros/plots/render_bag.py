@@ -18,7 +18,7 @@ def _thin(t, v, limit=4000):
     return t[::step], v[::step]
 
 
-def render_bag(wheels, out_path, title='', dpi=110):
+def render_bag(wheels, out_path, title='', dpi=110, image_format=None):
     """
     Write a four-panel PNG: load, drag, patch edges, wheel speed against time.
 
@@ -26,12 +26,14 @@ def render_bag(wheels, out_path, title='', dpi=110):
     ----------
     wheels : list of bag_series.WheelSeries
         The bag's wheels.
-    out_path : path-like
+    out_path : path-like or binary file
         PNG (or any format matplotlib knows by the suffix) to write.
     title : str
         Figure title.
     dpi : int
         Resolution.
+    image_format : str or None
+        ``png``, ``svg``, ``pdf``...; None: from ``out_path``'s suffix (needed for a file).
 
     """
     figure = Figure(figsize=(9.0, 9.5), dpi=dpi)
@@ -73,4 +75,4 @@ def render_bag(wheels, out_path, title='', dpi=110):
         title = f'{title}  ({sum(flagged)} flagged estimates)' if title else ''
     figure.suptitle(title, fontsize=11)
     figure.tight_layout()
-    figure.savefig(out_path)
+    figure.savefig(out_path, format=image_format)
