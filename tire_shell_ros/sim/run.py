@@ -12,7 +12,8 @@ needs rclpy started (``node.runner.run`` does that, with the stop signals). In o
    subscription can match a moment after the publisher sees it: a single early message may
    be lost, and there is no way to tell but its answer);
 4. the steps, each: kinematics, publish, wait for the wrenches, apply them, ``mj_step``;
-5. the children stopped (wheels first, so the recorder takes the last messages), the summary.
+5. the children stopped (wheels first, ``RECORD_GRACE_S`` after the last step when recording,
+   so the recorder takes the last messages), the summary.
 
 Coupling ``force``: a wheel with H < 0 is off the road. The node refuses a negative deflection
 (ERROR, no output), so the simulator, which knows H itself, does not wait for that wheel: it
@@ -46,6 +47,10 @@ from tire_shell_ros.table import default_table, TableError
 from tire_shell_ros.tire_file import load_tire, TireFileError
 
 WARM_UP_PERIOD_S = 0.25
+# Recording: how long the nodes stay up after the last step [s], so that what they published
+# after the wrench that ended the run (tire_state, patch_edges, /diagnostics) reaches the
+# recorder before they are stopped (a node's writer can lose what it has not sent yet).
+RECORD_GRACE_S = 0.3
 # The most steps whose timings are kept for the summary's percentiles.
 MAX_TIMED_STEPS = 2_000_000
 GRAVITY_MPS2 = 9.80665
@@ -196,6 +201,8 @@ class SimRun:
 
     def stop_children(self):
         """Stop the wheels, then the recorder (it takes what it has queued on the way out)."""
+        if self.recorder is not None and self.recorder.poll() is None:
+            time.sleep(RECORD_GRACE_S)
         codes = {}
         for child in self.wheel_children + ([self.recorder] if self.recorder else []):
             codes[child.name] = child.stop()
@@ -310,6 +317,8 @@ class SimRun:
         stop.add_waker(lockstep.wake)
         try:
             deflection, vertical, omega, asked = self._warm_up(stop)
+            self.say(f'sim: every wheel answered step 0 ({self.published} publishes); '
+                     'stepping')
             answered = list(asked)
             wall_start = time.perf_counter()
             k = 0
@@ -376,13 +385,16 @@ class SimRun:
         wheels = {}
         for w, name in enumerate(self.wheels):
             wheels[name] = {
-                'deflection_m': float(deflection[w]), 'omega_rad_s': float(omega[w]),
+                'omega_rad_s': float(omega[w]),
                 'load_N': float(replies[w].force_z), 'drag_N': float(-replies[w].force_x),
                 'applied_force_x_N': float(fx[w]), 'applied_force_z_N': float(fz[w]),
                 'wrenches': replies[w].count, 'missed_wrenches': missed[w],
                 'airborne_steps': airborne[w]}
+            # The vertical input of the last step: what the tire was asked.
             if self.coupling == 'estimate':
                 wheels[name]['wheel_load_N'] = float(vertical[w])
+            else:
+                wheels[name]['deflection_m'] = float(deflection[w])
         com = vehicle.centre_of_mass()
         centres = vehicle.wheel_centres()
         round_trip = timings.sum(axis=1) if len(timings) else timings
