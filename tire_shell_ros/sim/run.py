@@ -24,6 +24,7 @@ answers with a zero wrench); only the node's drag is applied.
 """
 
 import json
+import os
 import pathlib
 import tempfile
 import time
@@ -58,6 +59,15 @@ GRAVITY_MPS2 = 9.80665
 
 class SimError(Exception):
     """A run that cannot go on: the message says what and where the logs are."""
+
+
+def process_cpu_s(pid):
+    """Return the CPU time [s] a running process has used (Linux /proc; None if unreadable)."""
+    try:
+        fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def _percentiles_ms(values_ns):
@@ -226,6 +236,13 @@ class SimRun:
             raise SimError(f'the recorder exited with code {self.recorder.poll()}; its log '
                            f'{self.recorder.log_path}:\n{self.recorder.tail()}')
 
+    def _cpu_s(self):
+        """Return the CPU time [s] so far of this process and each wheels process (or None)."""
+        times = {'simulator': time.process_time()}
+        for child in self.wheel_children:
+            times[child.name] = process_cpu_s(child.pid)
+        return times
+
     # ------------------------------------------------------------------ graph
     def _graph_ready(self):
         n = len(self.wheels)
@@ -321,6 +338,7 @@ class SimRun:
                      'stepping')
             answered = list(asked)
             wall_start = time.perf_counter()
+            cpu_start = self._cpu_s()
             k = 0
             perf = time.perf_counter_ns
             while k < self.steps and not stop.is_set():
@@ -371,6 +389,11 @@ class SimRun:
                 if k - 1 < timed:
                     timings[k - 1] = ((t1 - t0) + (perf() - t3), t2 - t1, t3 - t2)
             wall_s = time.perf_counter() - wall_start
+            # A respawned wheels process is another process: its CPU time is not comparable.
+            self.cpu_s = {name: (end - start if start is not None and end is not None
+                                 and not (self.restarts and name != 'simulator') else None)
+                          for (name, start), end in zip(cpu_start.items(),
+                                                        self._cpu_s().values())}
         finally:
             stop.remove_waker(lockstep.wake)
         return self._summary(k, wall_s, timings[:min(k, timed)], missed, airborne, audit,
@@ -405,6 +428,7 @@ class SimRun:
             'weight_N': vehicle.total_mass_kg * GRAVITY_MPS2,
             'step_rate_hz': 1e9 / self.dt_ns, 'steps': steps, 'sim_time_s': sim_s,
             'wall_time_s': wall_s,
+            'cpu_time_s': self.cpu_s,
             'real_time_factor': sim_s / wall_s if wall_s > 0 else None,
             'missed_wrenches': int(sum(missed)), 'airborne_steps': int(sum(airborne)),
             'late_wrenches': self.lockstep.late_wrenches,
