@@ -300,3 +300,21 @@ def test_a_bad_node_parameter_is_one_line_and_exit_code_2(venv_bin, ros_env):
     assert 'coupling must be one of force, estimate' in done.stderr
     assert 'Traceback' not in done.stderr
     assert pathlib.Path(venv_bin / 'tire_shell_sim').is_file()
+
+
+def test_the_sim_demo_coasts_down_records_and_plots(venv_bin, ros_env, tmp_path):
+    done = subprocess.run([str(venv_bin / 'tire-shell'), 'demo', '--sim', '--duration', '1',
+                           '--output-dir', str(tmp_path)], capture_output=True, text=True,
+                          env=ros_env, timeout=240)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    for step in range(1, 4):
+        assert f'{step}/3' in done.stdout
+    run_dir = next(tmp_path.glob('sim_*'))
+    assert (run_dir / 'coastdown.png').read_bytes()[:4] == b'\x89PNG'
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['scenario'] == 'coastdown' and summary['missed_wrenches'] == 0
+    with BagReader(run_dir / 'coastdown') as reader:
+        assert reader.topics['/odom'].message_count == summary['steps_published']
+    rows = [line.split() for line in done.stdout.splitlines() if line[:3] in
+            ('fl ', 'fr ', 'rl ', 'rr ')]
+    assert len(rows) == 4 and all(0.0 < float(row[3]) < 0.1 for row in rows)  # drag / load

@@ -1,6 +1,10 @@
 """
 The demo: the sample drive replayed through four nodes, recorded, summarized and plotted.
 
+``run_sim_demo`` is the other demo (``tire-shell demo --sim``): a coast-down of the MuJoCo
+car on the four tire nodes (``tire-shell sim``, run as a child process: the simulator sits a
+layer above this module), recorded, summarized and plotted (speed, drag and load per wheel).
+
 1. build (or load from the cache) the default lookup table;
 2. start the four wheels the way ``launch/tire_shell.launch.py`` does in its default mode (its
    ``process_settings``: one ``tire_shell_wheels`` process), on simulated time;
@@ -13,12 +17,15 @@ Every child gets loopback-only DDS and the caller's ROS_DOMAIN_ID.
 """
 
 import datetime
+import json
 import os
 import pathlib
 import signal
 import subprocess
 import time
 
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 import numpy as np
 import yaml
 
@@ -289,4 +296,120 @@ def print_summary(summary, say=print):
         "the nodes' own counters (/diagnostics); offline: tire-shell process of the same bag")
     say('matched: live outputs whose inputs (Ω, H, p0) an offline output has; identical: of '
         'those, equal in every field')
+    say(f'\nrecorded bag: {summary["bag"]}\nplot:         {summary["plot"]}')
+
+
+# ------------------------------------------------------------------------ the simulator demo
+SIM_WHEELS = ('fl', 'fr', 'rl', 'rr')
+
+
+def render_coastdown(trace_csv, png, title):
+    """
+    Plot a ``tire-shell sim`` trace: speed, drag per wheel, load per wheel against time.
+
+    Parameters
+    ----------
+    trace_csv : path-like
+        The ``--trace`` CSV of a run (coupling force: the nodes' load and drag are applied).
+    png : path-like
+        Where the figure goes.
+    title : str
+        Its title.
+
+    Returns
+    -------
+    dict
+        The plotted series' ends: ``speed_kmh`` (first, last), ``drag_N`` and ``load_N``
+        (per wheel, last).
+
+    """
+    data = np.genfromtxt(trace_csv, delimiter=',', names=True)
+    t = data['t_s']
+    figure = Figure(figsize=(8.0, 8.5), layout='constrained')
+    FigureCanvasAgg(figure)
+    speed_axis, drag_axis, load_axis = figure.subplots(3, 1, sharex=True)
+    speed = data['speed_mps'] * 3.6
+    speed_axis.plot(t, speed, color='black')
+    speed_axis.set_ylabel('speed [km/h]')
+    speed_axis.set_title(title, fontsize=10)
+    for wheel in SIM_WHEELS:
+        # Right wheels dashed: on a straight road they carry what their left twins carry.
+        style = '--' if wheel[1:] == 'r' else '-'
+        drag_axis.plot(t, -data[f'{wheel}_force_x_N'], style, label=wheel)
+        load_axis.plot(t, data[f'{wheel}_force_z_N'], style, label=wheel)
+    drag_axis.set_ylabel('drag per wheel [N]\n(-tire_wrench force.x)')
+    load_axis.set_ylabel('load per wheel [N]\n(tire_wrench force.z)')
+    load_axis.set_xlabel('simulated time [s]')
+    for axis in (speed_axis, drag_axis, load_axis):
+        axis.grid(True, alpha=0.3)
+    drag_axis.legend(ncol=4, fontsize=8)
+    figure.savefig(png, dpi=110)
+    return {'speed_kmh': (float(speed[0]), float(speed[-1])),
+            'drag_N': {w: float(-data[f'{w}_force_x_N'][-1]) for w in SIM_WHEELS},
+            'load_N': {w: float(data[f'{w}_force_z_N'][-1]) for w in SIM_WHEELS}}
+
+
+def run_sim_demo(out_dir, *, duration_s=30.0, speed_kmh=120.0, rate_hz=500.0, say=print):
+    """
+    Coast the MuJoCo car down from ``speed_kmh`` on the tire nodes; record, summarize, plot.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Parent folder; each run gets its own ``sim_<UTC time>`` folder: ``coastdown`` (the
+        bag), ``coastdown.csv`` (every step), ``coastdown.png``, ``summary.json``.
+    duration_s, speed_kmh, rate_hz : float
+        Simulated time [s], start speed [km/h], steps per second [Hz].
+    say : callable
+        Progress output, one line at a time.
+
+    Returns
+    -------
+    dict
+        ``tire-shell sim``'s summary, with ``plot`` and ``run_dir`` added.
+
+    """
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+    run_dir = pathlib.Path(out_dir) / f'sim_{stamp}'
+    run_dir.mkdir(parents=True, exist_ok=False)
+    trace = run_dir / 'coastdown.csv'
+    command = [script('tire-shell'), 'sim', '--scenario', 'coastdown', '--duration',
+               f'{duration_s:g}', '--speed-kmh', f'{speed_kmh:g}', '--rate', f'{rate_hz:g}',
+               '--record', str(run_dir / 'coastdown'), '--trace', str(trace), '--json']
+    say(f'1/3 tire-shell sim: coast-down from {speed_kmh:g} km/h, {duration_s:g} s simulated '
+        f'at {rate_hz:g} Hz, the four tire nodes in lockstep, recording ...')
+    log_path = run_dir / 'sim.log'
+    with open(log_path, 'w') as log:
+        done = subprocess.run(command, stdout=subprocess.PIPE, stderr=log, text=True,
+                              env=child_env())
+    if done.returncode != 0:
+        raise DemoError(f'tire-shell sim exited {done.returncode}; its log {log_path}:\n'
+                        + '\n'.join(log_path.read_text().splitlines()[-6:]))
+    summary = json.loads(done.stdout)
+    (run_dir / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    say(f'2/3 {summary["steps"]} steps in {summary["wall_time_s"]:.1f} s (real-time factor '
+        f'{summary["real_time_factor"]:.2f}), {summary["missed_wrenches"]} missed wrenches; '
+        f'bag {summary["bag"]}')
+    png = run_dir / 'coastdown.png'
+    ends = render_coastdown(trace, png, (
+        f'{summary["vehicle"]} ({summary["vehicle_mass_kg"]:g} kg) on {summary["tire"]} '
+        f'({summary["loss_law"]}): coast-down, tire drag only'))
+    summary.update(plot=str(png), run_dir=str(run_dir), ends=ends)
+    say(f'3/3 plot written: {png}')
+    return summary
+
+
+def print_sim_summary(summary, say=print):
+    """Print the coast-down: speeds, deceleration, drag and load per wheel."""
+    first, last = summary['ends']['speed_kmh']
+    weight = summary['weight_N']
+    drag = summary['ends']['drag_N']
+    say('')
+    say(f'speed {first:.1f} -> {last:.1f} km/h in {summary["sim_time_s"]:g} s: mean '
+        f'deceleration {(first - last) / 3.6 / summary["sim_time_s"]:.3f} m/s^2')
+    say(f'{"wheel":<6}{"load N":>9}{"drag N":>9}{"drag/load":>11}')
+    for wheel, load in summary['ends']['load_N'].items():
+        say(f'{wheel:<6}{load:>9.0f}{drag[wheel]:>9.1f}{drag[wheel] / load:>11.4f}')
+    say(f'all   {sum(summary["ends"]["load_N"].values()):>9.0f}{sum(drag.values()):>9.1f}'
+        f'{sum(drag.values()) / weight:>11.4f}   (weight {weight:.0f} N)')
     say(f'\nrecorded bag: {summary["bag"]}\nplot:         {summary["plot"]}')
