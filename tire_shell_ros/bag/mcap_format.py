@@ -64,6 +64,9 @@ MESSAGE_HEAD = struct.Struct('<BQHIQQ')
 MESSAGE_HEAD_SIZE = MESSAGE_HEAD.size  # 31
 MESSAGE_FIXED_BODY = MESSAGE_HEAD_SIZE - RECORD_HEAD.size  # 22
 CHUNK_FIXED = struct.Struct('<QQQI')  # start time, end time, uncompressed size, crc
+# The first 9 bytes of a message record (opcode, length), read for each index entry.
+_HEAD_START_DTYPE = np.dtype([('op', 'u1'), ('length', '<u8')])
+_HEAD_START = np.arange(_HEAD_START_DTYPE.itemsize)
 U16 = struct.Struct('<H')
 U32 = struct.Struct('<I')
 U64 = struct.Struct('<Q')
@@ -534,22 +537,24 @@ class FileScan:
         if not times:
             return None
         times = np.concatenate(times).astype(np.int64)
-        offs = np.concatenate(offs).astype(np.int64)
+        offs = np.concatenate(offs)
+        raw = np.frombuffer(records, dtype=np.uint8)
+        size = len(raw)
+        if int(offs.max()) + MESSAGE_HEAD_SIZE > size:          # u64: also "negative" ones
+            return self._walk(records, None, channel_ids)     # the index is not this chunk's
+        offs = offs.astype(np.int64)
         chans = np.concatenate(chans)
         order = np.lexsort((offs, times))
         times, offs, chans = times[order], offs[order], chans[order]
-        raw = np.frombuffer(records, dtype=np.uint8)
-        size = len(raw)
-        if int(offs.min()) < 0 or int(offs.max()) + MESSAGE_HEAD_SIZE > size:
-            return self._walk(records, None, channel_ids)     # the index is not this chunk's
-        lengths = raw[offs[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel()
-        # Each entry must be a message record of its channel, inside the chunk, and all of them
-        # together no longer than the chunk: then cutting them out copies at most the chunk
-        # (a crafted index repeating one large message would otherwise copy it per entry).
-        opcodes = raw[offs]
-        entry_channels = raw[offs + 9].astype(np.int64) | (raw[offs + 10].astype(np.int64) << 8)
-        if (bool(np.any(lengths > size)) or int(lengths.min()) < MESSAGE_FIXED_BODY
-                or bool(np.any(opcodes != OP_MESSAGE)) or bool(np.any(entry_channels != chans))):
+        heads = raw[offs[:, None] + _HEAD_START].view(_HEAD_START_DTYPE).ravel()
+        lengths = heads['length']
+        # Each entry must be a message record inside the chunk, and all of them together no
+        # longer than the chunk: then cutting them out copies at most the chunk (a crafted
+        # index repeating one large message would otherwise copy it per entry). The length
+        # test is one unsigned compare: below the fixed fields wraps to huge.
+        if bool(np.any((heads['op'] != OP_MESSAGE)
+                       | (lengths - np.uint64(MESSAGE_FIXED_BODY)
+                          > np.uint64(size - MESSAGE_FIXED_BODY)))):
             return self._walk(records, None, channel_ids)
         ends = offs + 9 + lengths.astype(np.int64)
         if int(ends.max()) > size or int(lengths.sum()) - MESSAGE_FIXED_BODY * len(offs) > size:
