@@ -7,6 +7,7 @@ the weight goes, that the contact geometry is the tire's, that the height field 
 test_sim.py runs the same with the real nodes in the loop.
 """
 
+import json
 import math
 import re
 
@@ -18,8 +19,10 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
+from tire_shell_ros import paths
+from tire_shell_ros.outputs import STATE_FIELDS
 from tire_shell_ros.sim import cdr_messages, options, scenarios
 from tire_shell_ros.sim.road import Road
 from tire_shell_ros.sim.vehicle import Vehicle, VehicleModelError
@@ -254,3 +257,38 @@ def test_a_wrench_is_read_from_its_bytes(frame_id):
     assert cdr_messages.read_wrench(serialize_message(msg)) == (
         4_002_000_000, -155.4, 0.0, 4111.9, 0.0, -52.7, 0.0)
     assert cdr_messages.read_wrench(b'\x00\x00\x00\x00' + bytes(60)) is None   # big endian
+
+
+# ------------------------------------------------------------------------ Foxglove layout
+def _layout_leaves(node):
+    if isinstance(node, str):
+        return [node]
+    return _layout_leaves(node['first']) + _layout_leaves(node['second'])
+
+
+def test_the_sim_layout_plots_real_fields_of_the_sim_topics():
+    layout = json.loads((paths.config_dir() / 'foxglove_layout_sim.json').read_text())
+    assert sorted(_layout_leaves(layout['layout'])) == sorted(layout['configById'])
+    names = ['fl_wheel_joint', 'fr_wheel_joint', 'rl_wheel_joint', 'rr_wheel_joint']
+    messages = {'/odom': Odometry(), '/joint_states': JointState(name=names,
+                                                                 velocity=[0.0] * 4)}
+    for wheel in ('fl', 'fr', 'rl', 'rr'):
+        messages[f'/{wheel}/tire_wrench'] = WrenchStamped()
+        messages[f'/{wheel}/deflection'] = Float64()
+        messages[f'/{wheel}/tire_state'] = Float64MultiArray(data=[0.0] * len(STATE_FIELDS))
+    plotted = []
+    for panel, config in layout['configById'].items():
+        for series in config.get('paths', []):
+            topic, _dot, fields = series['value'].partition('.')
+            value = messages[topic]
+            for part in fields.split('.'):
+                match = re.fullmatch(r'(\w+)(?:\[(\d+)\])?', part)
+                value = getattr(value, match.group(1))
+                if match.group(2) is not None:
+                    value = value[int(match.group(2))]
+            assert isinstance(value, float), (panel, series['value'])
+            plotted.append(series['value'])
+            if topic.endswith('/tire_state'):
+                assert series['label'].split()[1] == STATE_FIELDS[int(match.group(2))]
+    assert '/odom.twist.twist.linear.x' in plotted
+    assert {f'/{w}/tire_wrench.wrench.force.z' for w in ('fl', 'fr', 'rl', 'rr')} <= set(plotted)
