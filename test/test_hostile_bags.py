@@ -187,6 +187,18 @@ def test_a_linked_metadata_yaml_or_fifo_is_refused(scene, capsys):
     expect_refusal(code, err, 'bag_1.mcap', 'not a regular file')
 
 
+def test_a_file_named_twice_is_refused(scene, capsys):
+    """10 000 mentions of one file would hold its messages 10 000 times."""
+    bag, _outside = scene
+    (bag / 'metadata.yaml').write_text(metadata_text(['bag_0.mcap'] * 10_000))
+    code, _out, err = run_cli(capsys, 'info', bag)
+    expect_refusal(code, err, 'bag_0.mcap and bag_0.mcap are the same file')
+    (bag / 'metadata.yaml').unlink()
+    (bag / 'bag_1.mcap').symlink_to('bag_0.mcap')
+    code, _out, err = run_cli(capsys, 'info', bag)
+    expect_refusal(code, err, 'bag_0.mcap and bag_1.mcap are the same file')
+
+
 def test_a_link_inside_the_folder_is_fine(scene, capsys):
     bag, _outside = scene
     (bag / 'sub').mkdir()

@@ -89,6 +89,8 @@ def folder_files(path: str | os.PathLike[str]) -> list[pathlib.Path]:
     ------
     BagPathError
         If one is a link that leaves the folder, or not a regular file.
+    BagFormatError
+        If two are links to one file.
 
     """
     files = []
@@ -97,6 +99,23 @@ def folder_files(path: str | os.PathLike[str]) -> list[pathlib.Path]:
             files.append(folder.check_inside(path, candidate, path))
         except FileNotFoundError:
             continue                      # a dangling link: not a file of this bag
+    return _each_once(files, path)
+
+
+def _each_once(files: list[pathlib.Path], where: str | os.PathLike[str]) -> list[pathlib.Path]:
+    """
+    Return ``files`` after checking that no two are one file.
+
+    A file listed twice (or linked twice) would be read twice: 10 000 mentions of one file in
+    a small metadata.yaml would hold its messages 10 000 times.
+    """
+    seen: dict[str, pathlib.Path] = {}
+    for file in files:
+        real = os.path.realpath(file)
+        if real in seen:
+            raise BagFormatError(f'{where}: {seen[real].name} and {file.name} are the same file '
+                                 '(a bag names each of its files once)')
+        seen[real] = file
     return files
 
 
@@ -136,7 +155,7 @@ def listed_files(path: pathlib.Path, meta_path: pathlib.Path,
     BagPathError
         If a listed name is not a string, is absolute, has ``..`` or leaves through a link.
     BagFormatError
-        If a listed file is missing.
+        If a listed file is missing, or listed twice.
 
     """
     files = []
@@ -150,7 +169,7 @@ def listed_files(path: pathlib.Path, meta_path: pathlib.Path,
             files.append(folder.member(path, pathlib.PurePosixPath(name).name, meta_path))
         except FileNotFoundError:
             raise BagFormatError(f'{meta_path}: lists {quote(name)}, which is missing') from None
-    return files
+    return _each_once(files, meta_path)
 
 
 def resolve_bag_files(
