@@ -124,7 +124,8 @@ def wheel_commands(params_file, extra_params_file, wheels):
         command = ([paths.console_script(settings['executable'])]
                    + launch.command_arguments(settings)
                    + ['--params-file', str(extra_params_file)])
-        commands.append((f'wheels_{settings["label"]}', command))
+        label = settings['label']
+        commands.append(('wheels' if label == 'wheels' else f'wheels_{label}', command))
     return commands
 
 
