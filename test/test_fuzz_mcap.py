@@ -30,6 +30,7 @@ import pytest
 from tire_shell_ros.bag import BagError, BagReader, BagWriter, mcap_format as fmt
 from tire_shell_ros.bag.cdr import encode_float64
 from tire_shell_ros.bag.process import process_bag
+from tire_shell_ros.bag.record_walk import _walk_python, record_offsets
 from tire_shell_ros.cli.bag_info import bag_summary
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.table import build_table, GridSpec
@@ -197,6 +198,20 @@ def test_a_damaged_bag_raises_only_bag_errors(sources, table, example):
                              mutations)
         read_everything(folder, pathlib.Path(tmp) / 'out', table)
         assert sorted(os.listdir(tmp)) in (['bag'], ['bag', 'out'])   # nothing partial left
+
+
+RECORD = st.tuples(st.sampled_from([0, 3, 4, 5, 5, 5, 0x80]), st.integers(0, 40))
+
+
+@settings(max_examples=300, deadline=None)
+@given(records=st.lists(RECORD, max_size=40), tail=st.binary(max_size=12),
+       wanted=st.sampled_from([(5, -1, 22), (3, 4, 0), (5, -1, 0)]))
+def test_the_compiled_record_walk_is_the_struct_loop(records, tail, wanted):
+    """record_walk's numba walk (what reads a chunk without index) finds what a loop finds."""
+    data = b''.join(fmt.record(opcode, bytes(length)) for opcode, length in records) + tail
+    compiled, short_at = record_offsets(data, *wanted)
+    looped, looped_short_at = _walk_python(data, *wanted)
+    assert compiled.tolist() == looped.tolist() and short_at == looped_short_at
 
 
 def test_the_undamaged_sources_read_whole(sources, table, tmp_path):

@@ -263,16 +263,12 @@ def _read_string_map(buf, pos):
     return mapping, end
 
 
-def _complete_records(buf):
-    """Yield (opcode, offset, length) of each record of a chunk's records, up to a torn one."""
-    pos, size = 0, len(buf)
-    while pos + RECORD_HEAD.size <= size:
-        opcode, length = RECORD_HEAD.unpack_from(buf, pos)
-        end = pos + RECORD_HEAD.size + length
-        if end > size:
-            return
-        yield opcode, pos, length
-        pos = end
+def _record_offsets(records, opcode_a, opcode_b=-1, min_length_a=0):
+    """Offsets of a chunk's records of one or two kinds (``record_walk``, compiled)."""
+    # Imported when a chunk is walked, not with the reader: numba's import alone costs
+    # `tire-shell info` 0.2 s, and a finished file's chunks are read through their index.
+    from tire_shell_ros.bag.record_walk import record_offsets
+    return record_offsets(records, opcode_a, opcode_b, min_length_a)
 
 
 class Source:
@@ -426,12 +422,11 @@ class FileScan:
                 records = self.chunk_records(source)
             except BagFormatError:
                 continue
-            for opcode, pos, _length in _complete_records(records):
-                if opcode == OP_SCHEMA or opcode == OP_CHANNEL:
-                    try:
-                        self._definition(records, opcode, pos + RECORD_HEAD.size)
-                    except struct.error:
-                        continue      # a malformed definition defines nothing
+            for pos in _record_offsets(records, OP_SCHEMA, OP_CHANNEL)[0].tolist():
+                try:
+                    self._definition(records, records[pos], pos + RECORD_HEAD.size)
+                except struct.error:
+                    continue      # a malformed definition defines nothing
 
     def _footer(self, end):
         # Finished means the footer and the closing magic are both there.
@@ -568,14 +563,11 @@ class FileScan:
         chans, times, pubs, datas = [], [], [], []
         head = MESSAGE_HEAD
         if offsets is None:
-            positions = []
-            for opcode, pos, length in _complete_records(buf):
-                if opcode != OP_MESSAGE:
-                    continue
-                if length < MESSAGE_FIXED_BODY:
-                    raise BagFormatError(f'{self.path}: a message record of {length} bytes at '
-                                         f'byte {pos} of a chunk, shorter than its fixed fields')
-                positions.append(pos)
+            found, short_at = _record_offsets(buf, OP_MESSAGE, -1, MESSAGE_FIXED_BODY)
+            if short_at >= 0:
+                raise BagFormatError(f'{self.path}: the message record at byte {short_at} of a '
+                                     'chunk is shorter than its fixed fields')
+            positions = found.tolist()
         else:
             positions = offsets   # checked by _plain_message
         for pos in positions:
