@@ -6,7 +6,7 @@ read by walking its records one by one, each ``opcode (u8) | length (u64) | body
 may declare up to ``limits.MAX_CHUNK_BYTES`` and hold nothing but 9-byte empty records: 256
 MiB of them, 30 million, took a Python loop about 11 s, from a 250 kB zstd frame (and once
 more for the count). Compiled (numba, as the lookup table's kernels and ``cdr_scan``) the walk
-takes 0.1 s for those 256 MiB, and only the positions asked for come back to Python. Without
+takes 0.2 s for those 256 MiB, and only the positions asked for come back to Python. Without
 numba a struct loop walks (the former speed).
 """
 
