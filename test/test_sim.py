@@ -223,9 +223,14 @@ def test_a_wheels_process_killed_mid_run_is_missed_restarted_and_taken_up(
         assert missed.size == summary['wheels'][wheel]['missed_wrenches'] > 0
         assert 'answers again' in stderr
         assert answered[missed[-1] + 1:].all() and missed[-1] < answered.size - 100
-        # While missed, its last wrench was held: the force applied did not change.
-        held = trace[f'{wheel}_force_z_N'][missed[0] - 1:missed[-1] + 1]
-        assert np.ptp(held) == 0.0 and held[0] > 0.0
+        # While missed, its last wrench was held: through each outage the force applied is
+        # the one of the step before it.
+        force_z = trace[f'{wheel}_force_z_N']
+        starts = missed[np.diff(missed, prepend=-2) > 1]
+        ends = missed[np.diff(missed, append=missed[-1] + 2) > 1]
+        for first, last in zip(starts, ends):
+            held = force_z[first - 1:last + 1]
+            assert np.ptp(held) == 0.0 and held[0] > 0.0, (wheel, first, last)
 
 
 @pytest.mark.skipif('vertical_input' not in SPEC_BY_NAME,

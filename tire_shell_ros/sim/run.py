@@ -26,6 +26,7 @@ answers with a zero wrench); only the node's drag is applied.
 import json
 import os
 import pathlib
+import shutil
 import tempfile
 import time
 
@@ -496,6 +497,12 @@ def run_sim(options, stop, say=print, node=None):
         if own_node:
             sim.node.destroy_node()
     summary['exit_codes'] = codes
+    clean = (not any(codes.values()) and not summary['missed_wrenches']
+             and not summary['wheel_restarts'] and not summary['interrupted'])
+    if clean and sim.log_dir is not None:
+        # Nothing to look into: the children's logs go (a run with trouble keeps them).
+        shutil.rmtree(sim.log_dir, ignore_errors=True)
+        summary['log_dir'] = None
     if options.summary_path:
         pathlib.Path(options.summary_path).write_text(json.dumps(summary, indent=2) + '\n')
     say(f'sim: {summary["steps"]} steps, {summary["sim_time_s"]:.3f} s simulated in '
@@ -534,6 +541,10 @@ def run_process(options, *, label, report=None, say=print, make_node=None, args=
         0; 130 after a stop signal (the summary still reported); 2 for a start-up error.
 
     """
+    # The graph the simulator makes is this machine's: the wheels and the recorder it starts
+    # get loopback-only discovery (children.child_env), and so does it, unless told otherwise.
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
     def main(stop):
         node = make_node() if make_node is not None else None
         try:
