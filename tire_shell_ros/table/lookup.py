@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from tire_shell_ros.model import Flag, SOLUTION_FIELDS, Tire
 from tire_shell_ros.model.groups import dimensionless_groups
 from tire_shell_ros.model.solve import structural_kink_cos_theta0
-from tire_shell_ros.table import kernels, table_file
+from tire_shell_ros.table import inverse_kernel, kernels, table_file
 from tire_shell_ros.table.grid import CHUNK, GridPart
 
 # The first boundary above the no-contact segment: the forward contact onset.
@@ -330,9 +330,12 @@ class TireTable:
         """
         Deflection H [m] that carries ``load_N`` at (Ω, p0): the table's own inverse.
 
-        The table's load is monotone in H above the contact onset, so a vectorized bisection on
-        the interpolated load inverts it to ~1e-14 m: ``lookup`` at the returned deflection gives
-        back the requested load.
+        The table's load is monotone in H above the contact onset; a compiled safeguarded
+        Newton on the interpolant itself (``inverse_kernel``: Newton in the segment coordinate,
+        in which the interpolant is piecewise linear, inside the bisection's bracket from the
+        onset to the largest deflection) inverts it to ~1e-16 m in a few steps: ``lookup`` at
+        the returned deflection gives back the requested load. Without numba, the numpy
+        bisection (``_deflection_for_load_bisection``) answers, to the same width.
 
         Parameters
         ----------
@@ -344,15 +347,95 @@ class TireTable:
             Also return an int64 flag mask: NO_CONTACT where load <= 0 (the onset deflection is
             returned), OUT_OF_TABLE where the load is below the smallest load with contact (the
             onset deflection) or above the load at the table's largest deflection (that
-            deflection), INPUT_INVALID (NaN) for NaN inputs.
+            deflection), or where Ω or p0 was clamped to the grid, REVERSED_ROTATION for
+            Ω < 0, INPUT_INVALID (NaN) for NaN/Inf inputs or p0 < 0.
         iterations : int
-            Bisection steps (48 halve the deflection range to ~1e-16 m).
+            Width of the answer: the deflection range / 2^iterations (48: ~1e-16 m), what as
+            many bisection steps give.
 
         Returns
         -------
         ndarray, or (ndarray, ndarray)
             Deflection [m] of the broadcast shape, and the flags if asked.
 
+        """
+        if pressure_Pa is None:
+            pressure_Pa = self.tire.inflation_pressure_Pa
+        if inverse_kernel.SOLVE_ONE is None:
+            return self._deflection_for_load_bisection(  # type: ignore[call-overload]
+                load_N, omega_rad_s, pressure_Pa, return_flags=return_flags,
+                iterations=iterations)
+        packed = self._inverse_tables()
+        if (type(load_N) in _SCALARS and type(omega_rad_s) in _SCALARS
+                and type(pressure_Pa) in _SCALARS):
+            # The type() test makes all three plain numbers; mypy does not follow it.
+            h, flag = inverse_kernel.solve_one(packed, float(load_N),  # type: ignore[arg-type]
+                                               float(omega_rad_s),  # type: ignore[arg-type]
+                                               float(pressure_Pa),  # type: ignore[arg-type]
+                                               int(iterations))
+            # 0-d arrays, as for any other 0-d input.
+            if return_flags:
+                return np.array(h), np.array(flag, dtype=np.int64)
+            return np.array(h)
+        load, om, p = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                            for x in (load_N, omega_rad_s, pressure_Pa)))
+        shape = load.shape
+        result, flags = inverse_kernel.solve(packed, np.ascontiguousarray(load.ravel()),
+                                             np.ascontiguousarray(om.ravel()),
+                                             np.ascontiguousarray(p.ravel()), int(iterations))
+        if return_flags:
+            return result.reshape(shape), flags.reshape(shape)
+        return result.reshape(shape)
+
+    def _inverse_parts(self):
+        """(GridPart, load column, p0-scaled) of each part, the part of each role, constants."""
+        load = (self._load_index, bool(self._scaled[self._load_index]))
+        parts = [(self.rolling, *load)]
+        rest = -1
+        if self.rest is not None:
+            parts.append((self.rest, *load))
+            rest = 1
+        return parts, (0, -1, 0, -1, rest), (0.0, 0.0, 0.0)
+
+    def _inverse_tables(self) -> 'inverse_kernel.Packed':
+        """Return the parts packed for the compiled inverse, made on first use (then read only)."""
+        packed = self.__dict__.get('_packed_inverse')
+        if packed is None:
+            # Two threads may both pack; each gets a complete one, the last one stays.
+            parts, roles, kink = self._inverse_parts()
+            part = self.rolling
+            flags = (_REVERSED, _OUT, _INVALID, _NO_CONTACT)
+            sided = 1.0 if roles[1] >= 0 else 0.0
+            packed = inverse_kernel.pack(
+                parts, (*roles, *flags),
+                (part.o_min, part.o_max, part.p_min, part.p_max, part.h_max, *kink, self.a0,
+                 sided))
+            self._packed_inverse = packed
+        return packed
+
+    @overload
+    def _deflection_for_load_bisection(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                                       pressure_Pa: ArrayLike | None = None, *,
+                                       return_flags: Literal[False] = False,
+                                       iterations: int = 48) -> NDArray[np.float64]: ...
+
+    @overload
+    def _deflection_for_load_bisection(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                                       pressure_Pa: ArrayLike | None = None, *,
+                                       return_flags: Literal[True], iterations: int = 48
+                                       ) -> tuple[NDArray[np.float64], NDArray[np.int64]]: ...
+
+    def _deflection_for_load_bisection(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
+                                       pressure_Pa: ArrayLike | None = None, *,
+                                       return_flags: bool = False, iterations: int = 48
+                                       ) -> NDArray[np.float64] | tuple[NDArray[np.float64],
+                                                                        NDArray[np.int64]]:
+        """
+        ``deflection_for_load`` by a vectorized bisection on the interpolated load (numpy).
+
+        The answer without numba, and the baseline the compiled inverse is measured and
+        checked against: ``iterations`` steps halve the bracket from the onset to the largest
+        deflection (48: ~1e-16 m); the upper end is returned.
         """
         if pressure_Pa is None:
             pressure_Pa = self.tire.inflation_pressure_Pa
@@ -483,8 +566,19 @@ class SidedTable(TireTable):
         return row, cell
 
     def _load_at(self, oc, hc, pc):
-        """Interpolated load [N] only (the inverse's inner loop)."""
+        """Interpolated load [N] only (the bisection's inner loop)."""
         return self._interpolate(oc, hc, pc)[0][:, self._load_index]
+
+    def _inverse_parts(self):
+        """Return the side parts (forward, aft; inner, outer), the rest part, kink constants."""
+        load = (self._load_index, bool(self._scaled[self._load_index]))
+        names = ['fwd_inner', 'aft_inner', 'fwd_outer', 'aft_outer']
+        parts = [(self.parts[name], *load) for name in names]
+        rest = -1
+        if self.rest is not None:
+            parts.append((self.rest, *load))
+            rest = len(names)
+        return parts, (0, 1, 2, 3, rest), (self._wa_per_omega2, self._pa_per_pa, self._ka)
 
     def describe(self) -> str:
         """One-paragraph summary: tire, loss law, axes and node counts."""
