@@ -176,8 +176,9 @@ def test_coastdown_deceleration_is_the_tires_drag_over_the_mass(
     # The speed trace against the table's drag alone, integrated from the same start.
     reference = integrate_table_drag(table, summary, t, speed[0])
     np.testing.assert_allclose(speed, reference, rtol=0.01)
+    # And the speed lost, which 1 % of the speed would hide (it is 0.3-0.6 m/s here).
     lost, lost_reference = speed[0] - speed[-1], reference[0] - reference[-1]
-    assert lost == pytest.approx(lost_reference, rel=0.05), (lost, lost_reference)
+    assert lost == pytest.approx(lost_reference, rel=0.01), (lost, lost_reference)
 
 
 def _wheels_child(sim_pid):
