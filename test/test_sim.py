@@ -262,18 +262,35 @@ def test_estimate_coupling_mujoco_carries_the_car_the_nodes_drag_slows_it(
                                          rel=0.02)
 
 
-def test_tire_shell_sim_runs_the_same_as_a_node_with_parameters(venv_bin, ros_env, tmp_path):
-    summary_path = tmp_path / 'summary.json'
+def test_tire_shell_sim_drives_over_potholes_as_a_node_with_parameters(
+        venv_bin, ros_env, tmp_path, table):
+    """The node front end; the drive's first pothole throws the rear wheels off the road."""
+    summary_path, trace_path = tmp_path / 'summary.json', tmp_path / 'trace.csv'
     done = subprocess.run(
         [str(venv_bin / 'tire_shell_sim'), '--ros-args', '-p', 'scenario:=drive',
-         '-p', 'duration:=0.2', '-p', 'step_rate:=500.0', '-p', f'summary_path:={summary_path}'],
+         '-p', 'duration:=1.5', '-p', 'step_rate:=500.0', '-p', f'summary_path:={summary_path}',
+         '-p', f'trace:={trace_path}'],
         capture_output=True, text=True, env=ros_env, timeout=180)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    summary = json.loads(summary_path.read_text())
-    assert summary['scenario'] == 'drive' and summary['steps'] == 100
-    assert summary['start_speed_mps'] == pytest.approx(80 / 3.6)
-    assert summary['missed_wrenches'] == 0
     assert 'summary: {' in done.stderr + done.stdout
+    summary = json.loads(summary_path.read_text())
+    assert summary['scenario'] == 'drive' and summary['steps'] == 750
+    assert summary['start_speed_mps'] == pytest.approx(80 / 3.6)
+    # Off the road is not waited for: no wheel missed, none answered, no force applied.
+    assert summary['missed_wrenches'] == 0
+    trace = read_trace(trace_path)
+    for wheel in WHEELS:
+        off = trace[f'{wheel}_deflection'] < 0.0
+        assert off.sum() == summary['wheels'][wheel]['airborne_steps']
+        assert (off.sum() > 0) == (wheel in ('rl', 'rr')), wheel      # the lighter ones
+        assert (trace[f'{wheel}_answered'][off] == 0).all()
+        assert (trace[f'{wheel}_force_z_N'][off] == 0.0).all()
+        assert (trace[f'{wheel}_force_x_N'][off] == 0.0).all()
+        assert (trace[f'{wheel}_answered'][~off] == 1).all()
+        # On the road, the node's load at the step's inputs (0 below the contact onset).
+        expected = table.lookup(trace[f'{wheel}_omega_rad_s'][~off],
+                                trace[f'{wheel}_deflection'][~off])['load_N']
+        np.testing.assert_allclose(trace[f'{wheel}_force_z_N'][~off], expected, rtol=1e-8)
 
 
 @pytest.mark.parametrize('arguments, message', [
