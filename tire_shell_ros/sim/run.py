@@ -179,6 +179,7 @@ class SimRun:
         self.joints = tuple(w.joint for w in self.spec.wheels)
         self.children = []
         self.wheel_children = []
+        self.given_up = set()
         self.recorder = None
         self.log_dir = None
 
@@ -220,14 +221,27 @@ class SimRun:
         return codes
 
     def _check_children(self, starting):
-        """Respawn (or, at start-up, refuse) a wheels process that exited."""
+        """
+        Respawn a wheels process that exited (at start-up: refuse to go on).
+
+        With ``respawn`` false it is reported once and left down: its wheels miss every step
+        from then on, their last wrenches held, and the run still ends.
+        """
         for child in self.wheel_children:
+            if child in self.given_up:
+                continue
             code = child.poll()
             if code is None:
                 continue
-            if starting or not self.options.respawn:
+            if starting:
                 raise SimError(f'{child.name} exited with code {code}; its log '
                                f'{child.log_path}:\n{child.tail()}')
+            if not self.options.respawn:
+                self.node.get_logger().error(
+                    f'{child.name} exited with code {code} at t = {self.t_ns * 1e-9:.3f} s; '
+                    'not started again (respawn false): its wheels miss every step from now')
+                self.given_up.add(child)
+                continue
             self.node.get_logger().warning(
                 f'{child.name} exited with code {code} at t = {self.t_ns * 1e-9:.3f} s; '
                 'starting it again (respawn)')
