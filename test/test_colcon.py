@@ -17,7 +17,7 @@ import pytest
 
 PACKAGE = 'tire_shell_ros'
 CONSOLE_SCRIPTS = ('tire-shell', 'tire_shell_node', 'tire_shell_wheels', 'tire_shell_record',
-                   'tire_shell_play', 'tire_shell_monitor')
+                   'tire_shell_play', 'tire_shell_monitor', 'tire_shell_sim')
 # `colcon test` runs only the package's metadata and install checks: fast, and no recursion
 # into this file.
 COLCON_TEST_FILES = ('test/test_package_layout.py', 'test/test_installed.py')

@@ -26,7 +26,7 @@ from tire_shell_ros.outputs import STATE_FIELDS
 from tire_shell_ros.sim import cdr_messages, options, scenarios
 from tire_shell_ros.sim.road import Road
 from tire_shell_ros.sim.vehicle import Vehicle, VehicleModelError
-from tire_shell_ros.sim.vehicle_file import load_vehicle, VehicleFileError
+from tire_shell_ros.sim.vehicle_file import load_vehicle, MODEL_FILE_LIMIT_BYTES, VehicleFileError
 from tire_shell_ros.table import default_table
 from tire_shell_ros.tire_file import load_tire
 
@@ -89,6 +89,16 @@ def test_a_bad_vehicle_file_is_refused_with_the_reason(tmp_path, text, message):
     path = tmp_path / 'car.yaml'
     path.write_text(text)
     with pytest.raises(VehicleFileError, match=re.escape(message)):
+        load_vehicle(path)
+
+
+def test_a_model_file_past_the_limit_is_refused_before_mujoco_reads_it(tmp_path):
+    with open(tmp_path / 'huge.xml', 'wb') as handle:
+        handle.truncate(MODEL_FILE_LIMIT_BYTES + 1)            # sparse: no disk used
+    path = tmp_path / 'car.yaml'
+    path.write_text('model: huge.xml\ntire: t\nchassis_body: c\n'
+                    'wheels: {fl: {body: b, strut: s, geom: g, joint: j}}\n')
+    with pytest.raises(VehicleFileError, match='byte limit'):
         load_vehicle(path)
 
 

@@ -22,6 +22,8 @@ from tire_shell_ros.bounded_yaml import load_bounded_yaml, YamlRefused
 from tire_shell_ros.quoting import quote, quote_path
 
 VEHICLE_FILE_LIMIT_BYTES = 64 * 1024
+# The MJCF model is parsed by MuJoCo, whole: a vehicle of bodies and joints is kilobytes.
+MODEL_FILE_LIMIT_BYTES = 4 * 1024 * 1024
 DEFAULT_VEHICLE = 'sedan_7.50x14'
 WHEEL_KEYS = ('body', 'strut', 'geom', 'joint')
 TOP_KEYS = {'name', 'description', 'model', 'tire', 'chassis_body', 'wheels'}
@@ -137,8 +139,16 @@ def vehicle_from_dict(document, path):
     model = pathlib.Path(_text(source, document, 'model')).expanduser()
     if not model.is_absolute():
         model = path.parent / model
-    if not model.is_file():
-        raise VehicleFileError(f'{source}: model {quote_path(model)} does not exist')
+    try:
+        size = model.stat().st_size if model.is_file() else None
+    except OSError:
+        size = None
+    if size is None:
+        raise VehicleFileError(f'{source}: model {quote_path(model)} does not exist or is not '
+                               'a regular file')
+    if size > MODEL_FILE_LIMIT_BYTES:
+        raise VehicleFileError(f'{source}: model {quote_path(model)} is {size} bytes, more than '
+                               f'the {MODEL_FILE_LIMIT_BYTES}-byte limit')
     return VehicleSpec(
         name=_text(source, document, 'name', required=False)[:NAME_LIMIT] or path.stem,
         description=_text(source, document, 'description', required=False),
