@@ -80,8 +80,30 @@ JOINT_STEPS = [
 ]
 
 
+# vertical_input: load, the load in place of the deflection (the table reaches about 5 kN at
+# GOOD_OMEGA; 1e6 N is beyond it, 100 N below the viscous law's jump at the contact onset).
+GOOD_LOAD = 3000.0
+MALFORMED_FLOAT64 = b'\x00\x01\x00\x00\x00\x00'       # a header and 2 of 8 value bytes
+LOAD_STEPS = [
+    ('waiting', 'waiting', [(0.0, 'speed', GOOD_OMEGA)]),
+    ('ok', None, [(0.0, 'load', GOOD_LOAD), (0.0, 'speed', GOOD_OMEGA)]),
+    ('load_nan', 'not_finite', [(0.0, 'load', math.nan), (0.0, 'speed', GOOD_OMEGA)]),
+    ('negative', 'negative_load', [(0.0, 'load', -10.0), (0.0, 'speed', GOOD_OMEGA)]),
+    ('zero', 'model_flags', [(0.0, 'load', 0.0), (0.0, 'speed', GOOD_OMEGA)]),
+    ('beyond_table', 'out_of_table', [(0.0, 'load', 1.0e6), (0.0, 'speed', GOOD_OMEGA)]),
+    ('below_the_jump', 'out_of_table', [(0.0, 'load', 100.0), (0.0, 'speed', GOOD_OMEGA)]),
+    ('stale', 'stale', [(0.0, 'load', GOOD_LOAD), (0.7, 'speed', GOOD_OMEGA)]),
+    ('malformed_load', 'malformed_input', [(0.0, 'load', MALFORMED_FLOAT64),
+                                           (0.0, 'speed', GOOD_OMEGA)]),
+    ('malformed_speed', 'malformed_input', [(0.0, 'load', GOOD_LOAD),
+                                            (0.0, 'speed', MALFORMED_FLOAT64)]),
+    ('reversed', None, [(0.0, 'load', GOOD_LOAD), (0.0, 'speed', -GOOD_OMEGA)]),
+    ('good_again', None, [(0.0, 'load', GOOD_LOAD), (0.0, 'speed', GOOD_OMEGA)]),
+]
+
 # The node's key values that count each input it received.
-RECEIVED = {'deflection': 'deflection_received', 'pressure': 'inflation_pressure_received'}
+RECEIVED = {'deflection': 'deflection_received', 'load': 'wheel_load_received',
+            'pressure': 'inflation_pressure_received'}
 
 
 def _key_values(status):
@@ -97,6 +119,8 @@ class LiveRun:
                   'record_path': str(log_dir / 'live'), 'diagnostics_period': 0.05}
         if mode == 'joint_state':
             params.update(wheel_speed_source='joint_state', wheel_joint=JOINT)
+        if mode == 'load':
+            params.update(vertical_input='load')
         self.bag = log_dir / 'live'
         self.node = start_node(log_dir, NS, params)
         self.peer = Peer('parity_peer')
@@ -104,14 +128,16 @@ class LiveRun:
         self.clock = peer.publisher(Clock, '/clock')
         self.pubs = {
             'deflection': peer.publisher(Float64, f'{NS}/deflection', 100),
+            'load': peer.publisher(Float64, f'{NS}/wheel_load', 100),
             'pressure': peer.publisher(Float64, f'{NS}/inflation_pressure', 100),
             'speed': peer.publisher(Float64, f'{NS}/wheel_speed', 100),
             'joints': peer.publisher(JointState, f'{NS}/joint_states', 100),
         }
         self.diagnostics = peer.collect(DiagnosticArray, '/diagnostics', 100)
-        self.sent = {'deflection': 0, 'pressure': 0, 'speed': 0}
+        self.sent = {'deflection': 0, 'load': 0, 'pressure': 0, 'speed': 0}
         speed_pub = self.pubs['joints' if mode == 'joint_state' else 'speed']
-        assert peer.wait_for_graph([self.clock, self.pubs['deflection'], self.pubs['pressure'],
+        vertical_pub = self.pubs['load' if mode == 'load' else 'deflection']
+        assert peer.wait_for_graph([self.clock, vertical_pub, self.pubs['pressure'],
                                     speed_pub], ['/diagnostics'], timeout=30.0), \
             self.node.output()
 
@@ -140,14 +166,15 @@ class LiveRun:
             self.pubs['joints'].publish(JointState(name=names, velocity=velocities))
             self.sent['speed'] += 1
             return
-        self.pubs[kind].publish(Float64(data=value))
+        # bytes go out as they are: a malformed message, crafted by the step.
+        self.pubs[kind].publish(value if isinstance(value, bytes) else Float64(data=value))
         self.sent[kind] += 1
         if kind != 'speed':
             # Topics do not keep an order between them: the wheel speed that follows must
             # find this value in the node.
             key = RECEIVED[kind]
             assert self.peer.spin_until(
-                lambda: int(self._latest_values().get(key, -1)) == self.sent[kind],
+                lambda: int(self._latest_values().get(key, 0)) == self.sent[kind],
                 timeout=20.0), self.node.output()
 
     def status_after_inputs(self):
@@ -158,7 +185,8 @@ class LiveRun:
                 done = (int(values['outputs_published'])
                         + int(values['inputs_without_output']))
                 if done == self.sent['speed'] and all(
-                        int(values[key]) == self.sent[kind] for kind, key in RECEIVED.items()):
+                        int(values.get(key, 0)) == self.sent[kind]
+                        for kind, key in RECEIVED.items()):
                     return status
             return None
 
@@ -206,8 +234,9 @@ def _outputs(bag):
     return times, values, frame_ids
 
 
-@pytest.mark.parametrize('mode, steps', [('topic', TOPIC_STEPS), ('joint_state', JOINT_STEPS)],
-                         ids=['topic', 'joint_state'])
+@pytest.mark.parametrize('mode, steps', [('topic', TOPIC_STEPS), ('joint_state', JOINT_STEPS),
+                                         ('load', LOAD_STEPS)],
+                         ids=['topic', 'joint_state', 'load'])
 def test_live_and_offline_agree_on_outputs_levels_and_names(mode, steps):
     log_dir = temp_dir('tire_shell_parity_')
     live = LiveRun(log_dir, mode)
@@ -225,7 +254,8 @@ def test_live_and_offline_agree_on_outputs_levels_and_names(mode, steps):
     offline = log_dir / 'offline'
     table = default_table('bias_ply_7.50x14', 'viscous')
     process_bag(live.bag, offline, table, ProcessOptions(
-        stale_timeout=STALE_TIMEOUT_S, frame_id='wheel', wheel_joint=JOINT))
+        stale_timeout=STALE_TIMEOUT_S, frame_id='wheel', wheel_joint=JOINT,
+        vertical_input='load' if mode == 'load' else 'deflection'))
 
     # The same outputs, byte for byte (both are encoded from bag.tire_messages' templates),
     # at the same log times, and so value for value.

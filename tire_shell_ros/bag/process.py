@@ -4,9 +4,11 @@ Offline processing: the node's outputs computed from a recorded bag, without DDS
 Every ``<ns>/wheel_speed`` topic (std_msgs/Float64, rad/s) with a sibling ``<ns>/deflection``
 (std_msgs/Float64, m) is one wheel; so is a ``<ns>/joint_states`` topic (sensor_msgs/JointState,
 what a node in ``wheel_speed_source: joint_state`` mode records) with a deflection beside it:
-the velocity of the wheel joint (``ProcessOptions.wheel_joint``) is the wheel speed. An
-optional ``<ns>/inflation_pressure`` (Pa) overrides the default pressure from its first
-message on. Each wheel is processed in one vectorized pass: the
+the velocity of the wheel joint (``ProcessOptions.wheel_joint``) is the wheel speed. In place
+of the deflection, a ``<ns>/wheel_load`` (std_msgs/Float64, N; what a node in
+``vertical_input: load`` records) gives the deflection that carries it, solved as the node
+does. An optional ``<ns>/inflation_pressure`` (Pa) overrides the default pressure from its
+first message on. Each wheel is processed in one vectorized pass: the
 inputs in effect at every wheel-speed message (the node's ``on_input`` mode), one table lookup
 for all of them, one template-based CDR encoding per output topic, one batch write.
 
@@ -54,7 +56,9 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 WRENCH = 'geometry_msgs/msg/WrenchStamped'
 MULTIARRAY = 'std_msgs/msg/Float64MultiArray'
 DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
-INPUT_NAMES = ('wheel_speed', 'deflection', 'inflation_pressure')
+INPUT_NAMES = ('wheel_speed', 'deflection', 'wheel_load', 'inflation_pressure')
+# The vertical input of a wheel: its deflection, or (a node in vertical_input: load) its load.
+VERTICAL_INPUTS = ('deflection', 'wheel_load')
 # The node's default joint_state_topic, relative to its namespace.
 JOINT_STATES = 'joint_states'
 SECOND_NS = 1_000_000_000
@@ -75,14 +79,31 @@ class ProcessOptions:
     # Joint whose velocity is the wheel speed in a JointState bag; {wheel} is the namespace's
     # last part (config/params.yaml names them fl_wheel_joint, fr_wheel_joint, ...).
     wheel_joint: str = '{wheel}_wheel_joint'
+    # The node's vertical_input: 'deflection', 'load', or '' to take what the bag has (a wheel
+    # with both topics is processed on its deflection).
+    vertical_input: str = ''
 
     def joint_for(self, ns):
         """Return the wheel joint's name for namespace ``ns``."""
         return self.wheel_joint.replace('{wheel}', ns.rpartition('/')[2])
 
+    def vertical_for(self, leaves):
+        """Return the vertical input leaf a wheel with input topics ``leaves`` is processed on."""
+        if self.vertical_input == 'load':
+            return 'wheel_load'
+        if self.vertical_input == 'deflection' or 'deflection' in leaves:
+            return 'deflection'
+        return 'wheel_load'
 
-def wheel_namespaces(topics, wanted=None):
-    """Namespaces with ``<ns>/deflection`` and a wheel speed (``wheel_speed`` or JointState)."""
+
+def wheel_namespaces(topics, wanted=None, options=None):
+    """
+    Namespaces with a vertical input and a wheel speed (``wheel_speed`` or JointState).
+
+    The vertical input is ``<ns>/deflection``, or ``<ns>/wheel_load`` (``vertical_input:
+    load``); ``options.vertical_input`` can ask for one of them.
+    """
+    options = options or ProcessOptions()
     names = {}
     for topic, info in topics.items():
         ns, _, leaf = topic.rpartition('/')
@@ -93,7 +114,8 @@ def wheel_namespaces(topics, wanted=None):
                                'cdr; tire-shell process reads CDR bags (as rosbag2 writes)')
             names.setdefault(ns, set()).add(leaf)
     found = sorted(ns for ns, leaves in names.items()
-                   if 'deflection' in leaves and leaves & {'wheel_speed', JOINT_STATES})
+                   if options.vertical_for(leaves) in leaves
+                   and leaves & {'wheel_speed', JOINT_STATES})
     if wanted:
         wanted = {'/' + w.strip('/') if w.strip('/') else '' for w in wanted}
         found = [ns for ns in found if ns in wanted or ns + '/wheel_speed' in wanted
@@ -101,10 +123,19 @@ def wheel_namespaces(topics, wanted=None):
     return found
 
 
-def input_topics(topics, ns):
-    """``{leaf: topic}`` of one wheel's inputs; a Float64 wheel_speed wins over joint_states."""
+def input_topics(topics, ns, options=None):
+    """
+    ``{leaf: topic}`` of one wheel's inputs: its wheel speed, one vertical input, pressure.
+
+    A Float64 wheel_speed wins over joint_states.
+    """
+    options = options or ProcessOptions()
     found = {leaf: f'{ns}/{leaf}' for leaf in INPUT_NAMES if f'{ns}/{leaf}' in topics
              and topics[f'{ns}/{leaf}'].msg_type == FLOAT64}
+    vertical = options.vertical_for(found)
+    for leaf in VERTICAL_INPUTS:
+        if leaf != vertical:
+            found.pop(leaf, None)
     joints = f'{ns}/{JOINT_STATES}'
     if 'wheel_speed' not in found and joints in topics:
         found['wheel_speed'] = joints
@@ -116,7 +147,8 @@ def _latest(times_ns, event_ns):
     return np.searchsorted(times_ns, event_ns, side='right') - 1
 
 
-def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
+def wheel_outputs(table, speed, deflection, pressure, options, joint=None,
+                  vertical='deflection'):
     """
     Compute one wheel's outputs from its input series, by the node's rules (module docstring).
 
@@ -135,6 +167,10 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
     joint : tuple of (int64 array, bool array), optional
         For wheel speeds from JointState messages: their header stamps [ns] (0: not set) and
         whether each had a velocity for the wheel joint (no output where not).
+    vertical : str
+        ``deflection``, or ``wheel_load``: then ``deflection`` holds loads [N] and the
+        deflection that carries each is solved, as the node does in ``vertical_input: load``
+        (``output_policy.load_deflection``).
 
     Returns
     -------
@@ -176,6 +212,10 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
         topic_p = values[np.maximum(i_p, 0)]
         p0 = np.where(fresh, topic_p, p0)
         extra = np.where(stale, int(Flag.STALE_INPUT), 0)
+    vertical_values = H
+    if vertical == 'wheel_load':
+        H, inverse_flags = output_policy.load_deflection(table, vertical_values, omega, p0)
+        extra = extra | inverse_flags
     result = table.lookup(omega, H, p0)
     flags = np.asarray(result['flags'], dtype=np.int64) | extra
     solved = np.ones(t_speed.shape, dtype=bool)
@@ -187,9 +227,9 @@ def wheel_outputs(table, speed, deflection, pressure, options, joint=None):
         stamps_ns, has_joint = joint
         header_ns = np.where(stamps_ns != 0, stamps_ns, t_speed)
     conditions = output_policy.series_conditions(
-        omega, H, has_defl, defl_stale, fresh, stale, topic_p, solved, flags,
+        omega, vertical_values, has_defl, defl_stale, fresh, stale, topic_p, solved, flags,
         has_joint=has_joint, speed_malformed=None if speed_valid is None else ~speed_valid,
-        deflection_malformed=defl_bad, pressure_malformed=p_bad)
+        deflection_malformed=defl_bad, pressure_malformed=p_bad, vertical=vertical)
     publish = output_policy.published_mask(conditions)
     fields = {name: np.asarray(result[name], dtype=float)[publish] for name in result}
     fields['flags'] = flags[publish]
@@ -217,7 +257,8 @@ _SKIPPED_REASONS = (
     ('malformed_input', ('malformed_input',)),
     ('no_deflection_yet', ('waiting',)),
     ('stale_deflection', ('stale',)),
-    ('invalid_input', ('not_finite', 'negative_deflection', 'pressure_invalid')),
+    ('invalid_input', ('not_finite', 'negative_deflection', 'negative_load',
+                       'pressure_invalid')),
     ('no_solution', ('no_solution',)),
 )
 
@@ -229,7 +270,8 @@ def _skipped_counts(conditions, from_joint_states):
     for reason, names in _SKIPPED_REASONS:
         mask = np.zeros(taken.shape, dtype=bool)
         for name in names:
-            mask |= conditions[name]
+            if name in conditions:      # negative_deflection or negative_load
+                mask |= conditions[name]
         counts[reason] = int(np.count_nonzero(mask & ~taken))
         taken |= mask
     if not from_joint_states:
@@ -347,15 +389,16 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
     reader = BagReader(in_path, max_chunk_bytes=max_chunk_bytes)
     try:
         try:
-            namespaces = wheel_namespaces(reader.topics, wheels)
+            namespaces = wheel_namespaces(reader.topics, wheels, options)
         except BagError as exc:
             raise BagError(f'{in_path}: {exc}') from None
         if not namespaces:
             have = ', '.join(sorted(reader.topics)) or 'none'
             raise BagError(f'{in_path}: no wheel found: need <ns>/wheel_speed (std_msgs/Float64) '
                            f'or <ns>/{JOINT_STATES} (sensor_msgs/JointState) and '
-                           f'<ns>/deflection (std_msgs/Float64); topics: {have}')
-        wheel_inputs = {ns: input_topics(reader.topics, ns) for ns in namespaces}
+                           f'<ns>/deflection or <ns>/wheel_load (std_msgs/Float64); topics: '
+                           f'{have}')
+        wheel_inputs = {ns: input_topics(reader.topics, ns, options) for ns in namespaces}
         inputs = [topic for ns in namespaces for topic in wheel_inputs[ns].values()]
         bag = _Inputs(namespaces, wheel_inputs, inputs, reader.read_topics(inputs),
                       {topic: reader.topics[topic].offered_qos_profiles for topic in inputs},
@@ -415,8 +458,10 @@ def _write_bag(bag_dir, in_path, table, options, bag, summary, say):
                 else:
                     values, valid = decode_float64(datas, where=topic, strict=False)
                 series[leaf] = (np.asarray(times, dtype=np.int64)[order], values, valid)
-            out = wheel_outputs(table, series['wheel_speed'], series['deflection'],
-                                series.get('inflation_pressure'), options, joint=joint)
+            vertical = 'wheel_load' if 'wheel_load' in series else 'deflection'
+            out = wheel_outputs(table, series['wheel_speed'], series[vertical],
+                                series.get('inflation_pressure'), options, joint=joint,
+                                vertical=vertical)
             stamps, fields = out['stamps_ns'], out['fields']
             frame_id = options.frame_id or f'{ns.strip("/").replace("/", "_")}_wheel'
             force, torque = wrench_values(fields)

@@ -27,6 +27,10 @@ def add_arguments(parser):
                         help='joint whose velocity is the wheel speed in <ns>/joint_states; '
                              '{wheel} is the namespace (default %(default)s: fl_wheel_joint '
                              'in /fl, as config/params.yaml)')
+    parser.add_argument('--vertical-input', choices=('deflection', 'load'), default=None,
+                        help="the node's vertical_input: each wheel's <ns>/deflection, or its "
+                             '<ns>/wheel_load whose deflection is solved (default: what the bag '
+                             'has, the deflection if both)')
     parser.add_argument('--pressure', type=float, default=0.0, metavar='PA',
                         help='inflation pressure [Pa] while the bag has no fresh '
                              "<ns>/inflation_pressure (default 0: the tire file's own)")
@@ -72,7 +76,8 @@ def run(args):
         raise CliError(str(exc))
     options = ProcessOptions(inflation_pressure=args.pressure, stale_timeout=args.stale_timeout,
                              frame_id=args.frame_id, compression=args.compression,
-                             diagnostics=not args.no_diagnostics, wheel_joint=args.wheel_joint)
+                             diagnostics=not args.no_diagnostics, wheel_joint=args.wheel_joint,
+                             vertical_input=args.vertical_input or '')
     try:
         summary = process_bag(args.bag, args.output, table, options, wheels=args.topics,
                               overwrite=args.overwrite, max_chunk_bytes=args.max_chunk_bytes,
