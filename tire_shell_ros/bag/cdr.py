@@ -152,11 +152,16 @@ def decode_float64(datas, where='messages', strict=True):
     return values if strict else (values, valid)
 
 
-def float64_problem(data):
-    """Say why ``data`` is not a std_msgs/Float64 (for error and condition texts)."""
+def header_problem(data):
+    """Say what is wrong with a message's CDR encapsulation header, or None if nothing."""
     if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
         return f'not plain CDR (encapsulation header {quote(bytes(data[:4]))})'
-    return f'{len(data)} bytes, a Float64 needs 12'
+    return None
+
+
+def float64_problem(data):
+    """Say why ``data`` is not a std_msgs/Float64 (for error and condition texts)."""
+    return header_problem(data) or f'{len(data)} bytes, a Float64 needs 12'
 
 
 def _joint_velocity_big_endian(data, joint):

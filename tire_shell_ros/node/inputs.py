@@ -10,7 +10,6 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 
 from tire_shell_ros.bag import cdr
-from tire_shell_ros.quoting import quote
 
 
 class InputSlot:
@@ -58,15 +57,3 @@ def read_float64(data):
         except Exception:  # rclpy raises RMWError and others: the sender's message is bad
             return None
     return value
-
-
-def float64_problem(data):
-    """Say why ``data`` is not a std_msgs/Float64 (for the malformed_input text)."""
-    if len(data) < 12:
-        return f'{len(data)} bytes, a Float64 needs 12'
-    return encoding_problem(data)
-
-
-def encoding_problem(data):
-    """Say what is wrong with a message's CDR encapsulation header."""
-    return f'not plain CDR (encapsulation header {quote(bytes(data[:4]))})'

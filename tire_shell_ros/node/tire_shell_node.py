@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from tire_shell_ros import output_policy as policy
-from tire_shell_ros.bag import cdr_scan
+from tire_shell_ros.bag import cdr, cdr_scan
 from tire_shell_ros.model.flags import Flag, flag_names
 from tire_shell_ros.node import diagnostics, inputs, parameters
 from tire_shell_ros.node.messages import missing_fields, OutputMessages
@@ -296,7 +296,7 @@ class TireShellNode(Node):
             self._record(self.topics['wheel_speed'], _FLOAT64_TYPE, data, now_ns)
         value = inputs.read_float64(data)
         if value is None:
-            self._take_malformed('wheel_speed', 'Float64', now_ns, inputs.float64_problem(data))
+            self._take_malformed('wheel_speed', 'Float64', now_ns, cdr.float64_problem(data))
             return
         self._take_speed(value, now_ns, None)
 
@@ -320,7 +320,8 @@ class TireShellNode(Node):
                 msg = deserialize_message(data, JointState)
             except Exception:  # rclpy raises RMWError and others: the sender's message is bad
                 self._take_malformed('wheel_speed', 'JointState', now_ns,
-                                     inputs.encoding_problem(data))
+                                     cdr.header_problem(data)
+                                     or 'rclpy cannot deserialize it')
                 return
             self._take_joint_state(msg, now_ns)
 
@@ -374,7 +375,7 @@ class TireShellNode(Node):
             self._record(self.topics[name], _FLOAT64_TYPE, data, now_ns)
         value = inputs.read_float64(data)
         if value is None:
-            self._take_malformed(name, 'Float64', now_ns, inputs.float64_problem(data))
+            self._take_malformed(name, 'Float64', now_ns, cdr.float64_problem(data))
             return
         self.inputs[name].update(value, now_ns)
 
@@ -387,7 +388,7 @@ class TireShellNode(Node):
         value = inputs.read_float64(data)
         if value is None:
             self._take_malformed('inflation_pressure', 'Float64', now_ns,
-                                 inputs.float64_problem(data))
+                                 cdr.float64_problem(data))
             return
         self.inputs['inflation_pressure'].update(value, now_ns)
 
