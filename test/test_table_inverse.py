@@ -13,6 +13,7 @@ costs a handful of load evaluations, not the bisection's 50.
 
 import collections
 import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -173,7 +174,15 @@ def test_scalar_points_are_the_batch_bit_for_bit(table, kind):
 def test_broadcasting_and_default_pressure(table):
     load = np.array([[500.0], [2000.0], [4000.0]])
     omega = np.array([0.0, 20.0, 80.0, 150.0])
-    grid, flags = table.deflection_for_load(load, omega, return_flags=True)
+    with warnings.catch_warnings():
+        # No warning from numba inspecting a broadcast view, none for read-only inputs.
+        warnings.simplefilter('error')
+        grid, flags = table.deflection_for_load(load, omega, return_flags=True)
+        frozen = omega.copy()
+        frozen.flags.writeable = False
+        np.testing.assert_array_equal(table.deflection_for_load(load, frozen), grid)
+        np.testing.assert_array_equal(
+            table.deflection_for_load(np.broadcast_to(load, (3, 4)), list(omega)), grid)
     assert grid.shape == flags.shape == (3, 4)
     p0 = table.tire.inflation_pressure_Pa
     for i in range(3):

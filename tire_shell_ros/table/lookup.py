@@ -377,12 +377,10 @@ class TireTable:
             if return_flags:
                 return np.array(h), np.array(flag, dtype=np.int64)
             return np.array(h)
-        load, om, p = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                            for x in (load_N, omega_rad_s, pressure_Pa)))
-        shape = load.shape
-        result, flags = inverse_kernel.solve(packed, np.ascontiguousarray(load.ravel()),
-                                             np.ascontiguousarray(om.ravel()),
-                                             np.ascontiguousarray(p.ravel()), int(iterations))
+        load, om, p = (np.asarray(x, dtype=float) for x in (load_N, omega_rad_s, pressure_Pa))
+        shape = np.broadcast_shapes(load.shape, om.shape, p.shape)
+        result, flags = inverse_kernel.solve(packed, _flat(load, shape), _flat(om, shape),
+                                             _flat(p, shape), int(iterations))
         if return_flags:
             return result.reshape(shape), flags.reshape(shape)
         return result.reshape(shape)
@@ -644,6 +642,19 @@ def _clamp_numpy(om, H, p, o_min, o_max, h_min, h_max, p_min, p_max):
         pc = np.where(invalid, p_min, pc)
         flags = np.where(invalid, _INVALID, flags)
     return oc, hc, pc, flags, invalid
+
+
+def _flat(x: NDArray[np.float64], shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """
+    Return ``x`` broadcast to ``shape`` as a C-contiguous, writeable 1-D float64 array.
+
+    The caller's own array where it already is one, else a copy: a view from
+    ``np.broadcast_arrays`` warns when numba inspects it, and a read-only one would make numba
+    compile the kernel once more for that type.
+    """
+    if x.shape == shape and x.flags.c_contiguous and x.flags.writeable:
+        return x.reshape(-1)
+    return np.array(np.broadcast_to(x, shape), dtype=float, order='C').reshape(-1)
 
 
 _SCALARS = (float, int, np.float64, np.float32, np.int64, np.int32)
