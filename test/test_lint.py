@@ -51,7 +51,8 @@ def test_ruff_config_selects_the_ament_rules(source_root):
     block = settings.split('linter.rules.enabled = [', 1)[1].split(']', 1)[0]
     enabled = set(re.findall(r'\(([A-Z]+[0-9]+)\)', block))
     # 99 columns, single quotes, google import order, D213 and D211, pyflakes.
-    wanted = {'E501', 'Q000', 'I001', 'D213', 'D211', 'D401', 'F401', 'W291', 'E302', 'A001'}
+    wanted = {'E501', 'Q000', 'I001', 'D213', 'D211', 'D401', 'F401', 'W291', 'E302', 'A001',
+              'RUF100'}
     assert wanted <= enabled, f'ruff.toml does not enable {sorted(wanted - enabled)}'
     # ament ignores these: D212 is D213's opposite, D203 D211's; N806 would reject load_N.
     unwanted = {'D100', 'D103', 'D203', 'D212', 'D404', 'N806'}

@@ -85,6 +85,6 @@ def decompress(compression, data, size, where, limit=limits.MAX_CHUNK_BYTES):
             return records
     except BagFormatError:
         raise
-    except Exception as exc:  # noqa: BLE001 - any codec failure is a corrupt chunk
+    except Exception as exc:  # any codec failure is a corrupt chunk
         raise BagFormatError(f'{where}: cannot decompress {compression} chunk: {exc}') from None
     raise BagFormatError(f'{where}: unsupported chunk compression {quote(compression)}')

@@ -43,7 +43,7 @@ from tire_shell_ros.bag.schemas import (
 try:
     from importlib.metadata import version as _dist_version
     LIBRARY = f'tire_shell_ros {_dist_version("tire_shell_ros")}'
-except Exception:  # noqa: BLE001 - not installed as a distribution (source tree)
+except Exception:  # not installed as a distribution (source tree)
     LIBRARY = 'tire_shell_ros'
 
 DEFAULT_CHUNK_SIZE = 1024 * 1024

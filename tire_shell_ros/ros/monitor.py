@@ -190,7 +190,7 @@ class SdkLogHandler(logging.Handler):
                 if len(text) > SDK_LINE_LIMIT or not text.isprintable():
                     text = quote(text, SDK_LINE_LIMIT)
                 self._log(record.levelno, text)
-        except Exception:  # noqa: BLE001 - logging's contract: a handler never raises
+        except Exception:  # logging's contract: a handler never raises
             self.handleError(record)
 
     def log_summaries(self, final=False):
@@ -233,7 +233,7 @@ class TireMonitor(Node):
         if topics:
             try:
                 self._wanted = {self.resolve_topic_name(t) for t in topics if t}
-            except Exception as err:  # noqa: BLE001 - rclpy raises several name errors
+            except Exception as err:  # rclpy raises several name errors
                 raise MonitorError(f'parameter topics: {err}') from err
         # Best effort matches both reliable and best-effort publishers, and a slow viewer then
         # costs dropped samples instead of back pressure on the tire node.
