@@ -216,12 +216,14 @@ class Lockstep:
             if got is None:
                 return newly
             wrench = cdr.read_wrench(got[0])
-            if wrench is None or wrench[0] < t_ns:
-                self.late_wrenches += 1        # an answer to a step already given up on
+            if wrench is None or wrench[0] != t_ns:
+                # An answer to a step already given up on (or to none: unreadable, or a stamp
+                # this run never sent): not this step's.
+                self.late_wrenches += 1
                 continue
             reply.stamp_ns = wrench[0]
             reply.force_x, reply.force_z, reply.torque_y = wrench[1], wrench[3], wrench[5]
-            reply.count += 1
-            if wrench[0] == t_ns and not answered[k]:
+            if not answered[k]:
+                reply.count += 1
                 answered[k] = True
                 newly += 1 if asked[k] else 0

@@ -80,31 +80,43 @@ def _percentiles_ms(values_ns):
 
 
 class Trace:
-    """Every step's values, written as CSV at the end (``trace``)."""
+    """Every step's values, written as CSV (``trace``) in blocks as the run goes."""
 
-    def __init__(self, wheels, steps, vertical_name):
+    BLOCK = 10_000
+
+    def __init__(self, path, wheels, vertical_name):
+        self.path = pathlib.Path(path)
         self.wheels = wheels
-        self.vertical_name = vertical_name
-        self.columns = ['t_s', 'x_m', 'speed_mps', 'com_speed_mps']
+        columns = ['t_s', 'x_m', 'speed_mps', 'com_speed_mps']
         for w in wheels:
-            self.columns += [f'{w}_{vertical_name}', f'{w}_omega_rad_s', f'{w}_force_x_N',
-                             f'{w}_force_z_N', f'{w}_answered']
-        self.rows = np.zeros((steps, len(self.columns)))
+            columns += [f'{w}_{vertical_name}', f'{w}_omega_rad_s', f'{w}_force_x_N',
+                        f'{w}_force_z_N', f'{w}_answered']
+        self.rows = np.zeros((self.BLOCK, len(columns)))
         self.count = 0
+        self._file = open(self.path, 'w')
+        self._file.write(','.join(columns) + '\n')
 
     def add(self, t_s, x_m, speed, com_speed, vertical, omega, fx, fz, answered):
+        """Add one step's row."""
         row = self.rows[self.count]
         row[:4] = t_s, x_m, speed, com_speed
         per_wheel = row[4:].reshape(len(self.wheels), 5)
         per_wheel[:, 0], per_wheel[:, 1] = vertical, omega
         per_wheel[:, 2], per_wheel[:, 3], per_wheel[:, 4] = fx, fz, answered
         self.count += 1
+        if self.count == self.BLOCK:
+            self.flush()
 
-    def write(self, path):
-        path = pathlib.Path(path)
-        np.savetxt(path, self.rows[:self.count], delimiter=',', header=','.join(self.columns),
-                   comments='', fmt='%.10g')
-        return path
+    def flush(self):
+        """Write the rows held so far."""
+        np.savetxt(self._file, self.rows[:self.count], delimiter=',', fmt='%.10g')
+        self.count = 0
+
+    def close(self):
+        """Write the rest and close the file (idempotent)."""
+        if not self._file.closed:
+            self.flush()
+            self._file.close()
 
 
 class Audit:
@@ -341,7 +353,8 @@ class SimRun:
         logger = self.node.get_logger()
         timed = min(self.steps, MAX_TIMED_STEPS)
         timings = np.zeros((timed, 3), dtype=np.int64)   # simulator, publish, wait [ns]
-        trace = Trace(self.wheels, self.steps, lockstep.vertical_leaf) if options.trace else None
+        trace = (Trace(options.trace, self.wheels, lockstep.vertical_leaf) if options.trace
+                 else None)
         audit = (Audit(self.table, self.pressure_Pa, n)
                  if options.audit_inputs and self.coupling == 'force' else None)
         fx = np.zeros(n)
@@ -404,6 +417,8 @@ class SimRun:
                 if k - 1 < timed:
                     timings[k - 1] = ((t1 - t0) + (perf() - t3), t2 - t1, t3 - t2)
             wall_s = time.perf_counter() - wall_start
+            if trace is not None:
+                trace.close()
             # A respawned wheels process is another process: its CPU time is not comparable.
             self.cpu_s = {name: (end - start if start is not None and end is not None
                                  and not (self.restarts and name != 'simulator') else None)
@@ -411,6 +426,8 @@ class SimRun:
                                                         self._cpu_s().values())}
         finally:
             stop.remove_waker(lockstep.wake)
+            if trace is not None:
+                trace.close()
         return self._summary(k, wall_s, timings[:min(k, timed)], missed, airborne, audit,
                              trace, fx, fz, omega, deflection, vertical, stop.is_set())
 
@@ -467,8 +484,6 @@ class SimRun:
         }
         if audit is not None:
             summary['audit'] = audit.summary()
-        if trace is not None:
-            trace.write(options.trace)
         return summary
 
 
