@@ -227,7 +227,7 @@ def test_threads_and_a_table_packed_by_two_at_once(table):
             for _ in range(3):
                 results.append(subject.deflection_for_load(load, omega, pressure,
                                                            return_flags=True))
-        except Exception as exc:  # noqa: BLE001 - reported below
+        except Exception as exc:  # reported below, from the main thread
             errors.append(exc)
 
     def points(subject):
@@ -238,7 +238,7 @@ def test_threads_and_a_table_packed_by_two_at_once(table):
                                                    float(pressure[i]), return_flags=True)
                 assert f == expected[1][i]
                 np.testing.assert_array_equal(h, expected[0][i])
-        except Exception as exc:  # noqa: BLE001 - reported below
+        except Exception as exc:  # reported below, from the main thread
             errors.append(exc)
 
     workers = [threading.Thread(target=batch, args=(fresh,)),
