@@ -33,8 +33,9 @@ import math
 
 import numpy as np
 
+from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.table import kernels
-from tire_shell_ros.table.kernels import _jitable, numba, prange
+from tire_shell_ros.table.kernels import jitable, numba, prange
 
 # Batches at least this long go to the thread pool: a point costs ~10 forward evaluations,
 # so the pool pays off far sooner than for ``kernels.PARALLEL_MIN_POINTS``.
@@ -117,12 +118,33 @@ class Packed:
         return self.roles, self.consts, self.hi, self.hf, self.data, self.idata
 
 
-def pack(parts, roles, consts):
-    """Return the ``Packed`` table: ``parts`` are (GridPart, load column, p0-scaled) triples."""
-    return Packed(parts, roles, consts)
+def pack(parts, roles, kink, clamp, a0):
+    """
+    Return a table's ``Packed`` inverse.
+
+    Parameters
+    ----------
+    parts : list of (GridPart, int, bool)
+        Each part, its load column and whether that column is stored divided by p0.
+    roles : tuple of int
+        Index in ``parts`` of the forward inner, aft inner, forward outer, aft outer and rest
+        parts (-1: none; a ``TireTable``: 0, -1, 0, -1 and its rest part).
+    kink : tuple of float
+        ``SidedTable``'s WA/Ω², PA/p0 and KA (zeros for a ``TireTable``).
+    clamp : GridPart
+        The part whose axes Ω and p0 are clamped to (the rolling part) [rad/s, Pa, m].
+    a0 : float
+        Tire outer radius [m].
+
+    """
+    bits = (int(Flag.REVERSED_ROTATION), int(Flag.OUT_OF_TABLE), int(Flag.INPUT_INVALID),
+            int(Flag.NO_CONTACT))
+    sided = 1.0 if roles[_AFT_INNER] >= 0 else 0.0
+    return Packed(parts, (*roles, *bits), (clamp.o_min, clamp.o_max, clamp.p_min, clamp.p_max,
+                                           clamp.h_max, *kink, a0, sided))
 
 
-@_jitable
+@jitable
 def _setup_slot(s, q, omega, pressure, hi, hf, data, cf, ci):
     """Store part ``q``'s cell, weights and segments (lo, hi, origin) at (Ω, p0) in slot s."""
     n_o, n_p, segments = hi[q, _N_O], hi[q, _N_P], hi[q, _K]
@@ -181,7 +203,7 @@ def _setup_slot(s, q, omega, pressure, hi, hf, data, cf, ci):
     cf[s, 4 + 3 * (segments - 1) + 1] = h_max
 
 
-@_jitable
+@jitable
 def _corner(node, weight, t, seg, count, offset, rows, t0, scale, load):
     """
     One cell corner's rows and weights (``kernels._corner_rows``, same arithmetic) and slope.
@@ -213,7 +235,7 @@ def _corner(node, weight, t, seg, count, offset, rows, t0, scale, load):
     return base, weight - wa, wa, 0.0, base + 1, slope
 
 
-@_jitable
+@jitable
 def _slot_load(s, deflection, pressure, hi, data, idata, cf, ci):
     """
     Load [N] of one part at H, its slope in the part's own t, and the part's map at H.
@@ -278,7 +300,7 @@ def _slot_load(s, deflection, pressure, hi, data, idata, cf, ci):
     return value, slope, t, dt_dh, anchored, base, span, inv_power
 
 
-@_jitable
+@jitable
 def _load(deflection, pressure, slots, kink, hi, data, idata, cf, ci):
     """
     Load [N] at H and two Newton coordinates there, the better one first.
@@ -311,7 +333,7 @@ def _load(deflection, pressure, slots, kink, hi, data, idata, cf, ci):
     return value + a_value, forward, aft
 
 
-@_jitable
+@jitable
 def _kink(omega, pressure, consts):
     """H_k [m] of ``SidedTable.kink_deflection`` (``model.solve.structural_kink_cos_theta0``)."""
     wa = consts[_C_WA] * omega * omega
@@ -322,7 +344,7 @@ def _kink(omega, pressure, consts):
     return consts[_C_A0] * (1.0 - 1.0 / math.sqrt(s))
 
 
-@_jitable
+@jitable
 def _solve_point(target, omega, pressure, iterations, roles, consts, hi, hf, data, idata,
                  cf, ci):
     """
@@ -416,7 +438,7 @@ def _solve_point(target, omega, pressure, iterations, roles, consts, hi, hf, dat
     return b, flags
 
 
-@_jitable
+@jitable
 def _propose(target, x, f, coordinate, far, f_far, a, b, tol):
     """
     Return the next iterate from (x, f) in one coordinate: (H [m], converged).
@@ -437,7 +459,7 @@ def _propose(target, x, f, coordinate, far, f_far, a, b, tol):
     return _inside(candidate, a, b, tol), False
 
 
-@_jitable
+@jitable
 def _inside(candidate, a, b, tol):
     """
     Move an iterate that is on or within ``tol`` outside an end of [a, b] to ``tol`` inside.
@@ -452,7 +474,7 @@ def _inside(candidate, a, b, tol):
     return candidate
 
 
-@_jitable
+@jitable
 def _coordinate_of(deflection, anchored, base, span, inv_power):
     """Return t of H [m] on a segment map, extended past its ends (NaN below the origin)."""
     if span <= 0.0:
@@ -465,7 +487,7 @@ def _coordinate_of(deflection, anchored, base, span, inv_power):
     return r
 
 
-@_jitable
+@jitable
 def _secant(target, f, coordinate, f_other, other):
     """Return the secant iterate through (t, f) and (other, f_other) in a coordinate, H [m]."""
     _slope, t, anchored, base, span, inv_power = coordinate
@@ -476,7 +498,7 @@ def _secant(target, f, coordinate, f_other, other):
                            span, inv_power)
 
 
-@_jitable
+@jitable
 def _coordinate_map(t, anchored, base, span, inv_power):
     """H [m] at coordinate t of a segment map (NaN for t < 0 on an anchored one)."""
     if anchored:
@@ -486,7 +508,7 @@ def _coordinate_map(t, anchored, base, span, inv_power):
     return base + span * t
 
 
-@_jitable
+@jitable
 def _newton(target, f, coordinate):
     """Return the Newton iterate in a coordinate, as H [m] (NaN: no usable slope)."""
     slope, t, anchored, base, span, inv_power = coordinate
@@ -495,7 +517,7 @@ def _newton(target, f, coordinate):
     return math.nan
 
 
-@_jitable
+@jitable
 def _work(hi):
     """Return per-slot work arrays (float, int) for the table's largest segment count."""
     segments = 1
@@ -556,7 +578,7 @@ def solve(packed, targets, omegas, pressures, iterations):
     out_flags = np.empty(n, dtype=np.int64)
     args = (targets, omegas, pressures, iterations, *packed.arrays(), out, out_flags)
     if n >= PARALLEL_MIN_POINTS:
-        with kernels._POOL_LOCK:
+        with kernels.POOL_LOCK:
             SOLVE_CHUNKS(*args)
     else:
         SOLVE_LOOP(*args)

@@ -10,6 +10,9 @@ A large batch is split into chunks run on numba's thread pool (``PARALLEL_KERNEL
 is independent and the loop waits on memory (4 cell corners of a 17 MB table per random point),
 so two cores give about twice the points per second. Small batches and single points stay on
 the serial loop: starting the pool costs more than they take.
+
+The inverse, ``deflection_for_load``, has loops of its own (``inverse_kernel``) on the same
+per-point arithmetic, sharing ``jitable`` and the pool's lock from here.
 """
 
 import math
@@ -20,24 +23,25 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     if os.environ.get('TIRE_SHELL_NO_NUMBA'):
         raise ImportError('disabled by TIRE_SHELL_NO_NUMBA')
     import numba
-    from numba.extending import register_jitable as _jitable
+    from numba.extending import register_jitable as jitable
     prange = numba.prange
 except ImportError:  # pragma: no cover
     numba = None
     prange = range
 
-    def _jitable(fn):
+    def jitable(fn):
         return fn
 
 # Batches at least this long go to the thread pool (below it the serial loop is as fast).
 PARALLEL_MIN_POINTS = 8192
 # Points per chunk of a parallel batch: large enough that scheduling is negligible.
 CHUNK_POINTS = 4096
-# numba's default (workqueue) thread pool must not be entered from two threads at once.
-_POOL_LOCK = threading.Lock()
+# numba's default (workqueue) thread pool must not be entered from two threads at once: every
+# parallel kernel (this lookup's, ``inverse_kernel``'s) runs under this one lock.
+POOL_LOCK = threading.Lock()
 
 
-@_jitable
+@jitable
 def _corner_rows(node, weight, t, seg, count, offset, rows, node_t0, node_scale):
     """
     One cell corner's share of a point: rows (b, b + 1, c) of ``values`` and their weights.
@@ -63,7 +67,7 @@ def _corner_rows(node, weight, t, seg, count, offset, rows, node_t0, node_scale)
     return base, weight - wa, wa, 0.0, base + 1
 
 
-@_jitable
+@jitable
 def _lookup_range(start, stop, om, hh, pp, o_min, o_inv, n_o, p_min, p_inv, n_p, h_min, h_max,
                   bounds, slopes, node_t0, node_scale, inv_power, anchored, seg_nodes, offsets,
                   rows, values, cell_flags, scaled, out, out_flags):
@@ -214,7 +218,7 @@ def run(part, scaled, omega, deflection, pressure, out, out_flags, kernel=None):
     if kernel is not None:
         kernel(*args)
     elif PARALLEL_KERNEL is not None and omega.shape[0] >= PARALLEL_MIN_POINTS:
-        with _POOL_LOCK:
+        with POOL_LOCK:
             PARALLEL_KERNEL(*args)
     else:
         (KERNEL or _lookup_loop)(*args)
@@ -230,5 +234,5 @@ def available():
     return KERNEL is not None
 
 
-__all__ = ['available', 'CHUNK_POINTS', 'CLAMP_KERNEL', 'KERNEL', 'PARALLEL_KERNEL',
-           'PARALLEL_MIN_POINTS', 'run', 'threads']
+__all__ = ['available', 'CHUNK_POINTS', 'CLAMP_KERNEL', 'jitable', 'KERNEL', 'PARALLEL_KERNEL',
+           'PARALLEL_MIN_POINTS', 'POOL_LOCK', 'run', 'threads']

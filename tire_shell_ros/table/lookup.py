@@ -362,9 +362,9 @@ class TireTable:
         if pressure_Pa is None:
             pressure_Pa = self.tire.inflation_pressure_Pa
         if inverse_kernel.SOLVE_ONE is None:
-            return self._deflection_for_load_bisection(  # type: ignore[call-overload]
-                load_N, omega_rad_s, pressure_Pa, return_flags=return_flags,
-                iterations=iterations)
+            return self._deflection_for_load_bisection(load_N, omega_rad_s, pressure_Pa,
+                                                       return_flags=return_flags,
+                                                       iterations=iterations)
         packed = self._inverse_tables()
         if (type(load_N) in _SCALARS and type(omega_rad_s) in _SCALARS
                 and type(pressure_Pa) in _SCALARS):
@@ -401,27 +401,9 @@ class TireTable:
         if packed is None:
             # Two threads may both pack; each gets a complete one, the last one stays.
             parts, roles, kink = self._inverse_parts()
-            part = self.rolling
-            flags = (_REVERSED, _OUT, _INVALID, _NO_CONTACT)
-            sided = 1.0 if roles[1] >= 0 else 0.0
-            packed = inverse_kernel.pack(
-                parts, (*roles, *flags),
-                (part.o_min, part.o_max, part.p_min, part.p_max, part.h_max, *kink, self.a0,
-                 sided))
+            packed = inverse_kernel.pack(parts, roles, kink, self.rolling, self.a0)
             self._packed_inverse = packed
         return packed
-
-    @overload
-    def _deflection_for_load_bisection(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
-                                       pressure_Pa: ArrayLike | None = None, *,
-                                       return_flags: Literal[False] = False,
-                                       iterations: int = 48) -> NDArray[np.float64]: ...
-
-    @overload
-    def _deflection_for_load_bisection(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
-                                       pressure_Pa: ArrayLike | None = None, *,
-                                       return_flags: Literal[True], iterations: int = 48
-                                       ) -> tuple[NDArray[np.float64], NDArray[np.int64]]: ...
 
     def _deflection_for_load_bisection(self, load_N: ArrayLike, omega_rad_s: ArrayLike,
                                        pressure_Pa: ArrayLike | None = None, *,
