@@ -152,3 +152,52 @@ def test_sigkill_recorder_then_repair_keeps_all_but_the_open_chunk(tmp_path, ven
     assert safe > 500
     assert values[:safe + 1].tolist() == [float(i) for i in range(safe + 1)]
     assert report['files'][0]['messages'] == len(values)
+
+
+SIM_PUBLISHER = textwrap.dedent("""
+    import time
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+    rclpy.init()
+    node = rclpy.create_node('record_sim_publisher')
+    clock = node.create_publisher(Clock, '/clock', 10)
+    pub = node.create_publisher(Float64, '/simt/x', QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    deadline = time.monotonic() + 20
+    while (pub.get_subscription_count() == 0 or clock.get_subscription_count() == 0) \\
+            and time.monotonic() < deadline:
+        time.sleep(0.02)
+    for k in range(40):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = 1000 + k, 0
+        clock.publish(msg)
+        time.sleep(0.02)            # pacing only: the test does not rely on the order
+        pub.publish(Float64(data=float(k)))
+    if pub.wait_for_all_acked(Duration(seconds=30)):
+        print('done', flush=True)
+""")
+
+
+def test_use_sim_time_stamps_messages_with_the_simulated_clock(tmp_path, venv_bin, ros_env):
+    bag = tmp_path / 'sim_bag'
+    recorder = start_recorder(venv_bin, ros_env, bag, '/simt/x', '--ros-args', '-p',
+                              'use_sim_time:=true')
+    publisher = subprocess.Popen([sys.executable, '-c', SIM_PUBLISHER], stdout=subprocess.PIPE,
+                                 text=True, env=ros_env)
+    out, _ = publisher.communicate(timeout=60)
+    assert 'done' in out
+    code, _out, err = stop(recorder, signal.SIGINT)
+    assert code == 0, err
+    with BagReader(bag) as reader:
+        times, datas = reader.read_topics(['/simt/x'])['/simt/x']
+    assert len(times) == 40
+    clock_values = {(1000 + k) * 1_000_000_000 for k in range(40)}
+    # Every log time is a /clock value the simulation published (it was 0 before: no
+    # executor ran the node's time source), and they never go back.
+    assert {int(t) for t in times} <= clock_values
+    by_value = [int(t) for _value, t in sorted(zip(decode_float64(datas), times))]
+    assert by_value == sorted(by_value)

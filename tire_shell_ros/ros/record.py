@@ -21,6 +21,7 @@ import time
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from tire_shell_ros.bag import BagError, BagWriter, metadata as md
 from tire_shell_ros.node.runner import run, split_ros_args, StartupError
@@ -29,6 +30,17 @@ from tire_shell_ros.ros.message_types import message_class, MessageTypeError
 NODE_NAME = 'tire_shell_record'
 PROGRAM = NODE_NAME
 _HIDDEN = ('/parameter_events', '/rosout')
+CLOCK_TOPIC = '/clock'
+
+
+def clock_ns(data, previous_ns):
+    """Return the time [ns] of a rosgraph_msgs/Clock in CDR, or ``previous_ns`` if unreadable."""
+    if len(data) >= 12 and data[0] == 0 and data[1] in (0, 1):
+        order = 'little' if data[1] == 1 else 'big'
+        sec = int.from_bytes(data[4:8], order, signed=True)
+        nanosec = int.from_bytes(data[8:12], order)
+        return sec * 1_000_000_000 + nanosec
+    return previous_ns
 
 
 def _duration_dict(duration):
@@ -107,8 +119,18 @@ class Recorder:
         self.subscriptions = {}
         self.skipped = set()
         self.error = None
-        self.clock = node.get_clock()
         self.use_sim_time = node.get_parameter('use_sim_time').value
+        # With use_sim_time the log time is the latest /clock taken here: no executor runs the
+        # node's time source, so its clock would stay at 0. /clock is subscribed for that even
+        # when it is not recorded (a rosbag2 recorder's time source does the same, so messages
+        # taken before a step's /clock get the previous step's time in both).
+        self.sim_now_ns = 0
+        self.clock_sub = None
+        if self.use_sim_time:
+            self.clock_sub = node.create_subscription(
+                Clock, '/clock', _unused_callback,
+                QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
 
     def discover(self):
         """Subscribe to wanted topics that have appeared in the graph."""
@@ -186,6 +208,8 @@ class Recorder:
                 if duration_s and now - started >= duration_s:
                     return True
             subs = list(self.subscriptions.items())
+            if self.clock_sub is not None and CLOCK_TOPIC not in self.subscriptions:
+                subs.insert(0, (None, self.clock_sub))     # time only, not recorded
             with contextlib.ExitStack() as stack:
                 for _topic, sub in subs:
                     stack.enter_context(sub.handle)
@@ -213,7 +237,8 @@ class Recorder:
         take = sub.handle.take_message
         msg_type = sub.msg_type
         write = self.writer.write
-        clock = self.clock if self.use_sim_time else None
+        sim_time = self.use_sim_time
+        is_clock = sim_time and (topic is None or topic == CLOCK_TOPIC)
         now_ns = time.time_ns
         for _ in range(limit):
             if stop is not None and stop.is_set():
@@ -222,7 +247,11 @@ class Recorder:
             if got is None:
                 return True
             data, info = got
-            log_time = clock.now().nanoseconds if clock is not None else now_ns()
+            if is_clock:
+                self.sim_now_ns = clock_ns(data, self.sim_now_ns)
+                if topic is None:
+                    continue
+            log_time = self.sim_now_ns if sim_time else now_ns()
             try:
                 write(topic, data, log_time, info.get('source_timestamp') or log_time)
             except BagError as exc:
