@@ -204,6 +204,13 @@ def test_iterations_set_the_width(table):
     target = loads('random', smallest, largest, rng)
     fine = table.deflection_for_load(target, omega, pressure)
     low, high = table.deflection_range
+    # Out of range counts are clamped (0..inverse_kernel.MAX_ITERATIONS), never an error.
+    for huge in (10**30, inverse_kernel.MAX_ITERATIONS + 1):
+        np.testing.assert_allclose(table.deflection_for_load(target, omega, pressure,
+                                                             iterations=huge),
+                                   fine, rtol=0.0, atol=agreement_m(table))
+    assert table.deflection_for_load(2000.0, 40.0, iterations=-3) == table.deflection_for_load(
+        2000.0, 40.0, iterations=0)
     for steps in (0, 8, 20):
         coarse, flags = table.deflection_for_load(target, omega, pressure, return_flags=True,
                                                   iterations=steps)

@@ -566,9 +566,14 @@ if numba is not None:  # pragma: no cover
                               parallel=True)(_solve_chunks)
 
 
+def steps(iterations):
+    """Return ``iterations`` as the kernel takes it: an int in 0..MAX_ITERATIONS."""
+    return min(max(int(iterations), 0), MAX_ITERATIONS)
+
+
 def solve_one(packed, target, omega, pressure, iterations):
     """One point (Python floats): (H [m], flags int)."""
-    return SOLVE_ONE(target, omega, pressure, iterations, *packed.arrays())
+    return SOLVE_ONE(target, omega, pressure, steps(iterations), *packed.arrays())
 
 
 def solve(packed, targets, omegas, pressures, iterations):
@@ -576,7 +581,7 @@ def solve(packed, targets, omegas, pressures, iterations):
     n = targets.shape[0]
     out = np.empty(n)
     out_flags = np.empty(n, dtype=np.int64)
-    args = (targets, omegas, pressures, iterations, *packed.arrays(), out, out_flags)
+    args = (targets, omegas, pressures, steps(iterations), *packed.arrays(), out, out_flags)
     if n >= PARALLEL_MIN_POINTS:
         with kernels.POOL_LOCK:
             SOLVE_CHUNKS(*args)

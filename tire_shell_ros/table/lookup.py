@@ -372,7 +372,7 @@ class TireTable:
             h, flag = inverse_kernel.solve_one(packed, float(load_N),  # type: ignore[arg-type]
                                                float(omega_rad_s),  # type: ignore[arg-type]
                                                float(pressure_Pa),  # type: ignore[arg-type]
-                                               int(iterations))
+                                               iterations)
             # 0-d arrays, as for any other 0-d input.
             if return_flags:
                 return np.array(h), np.array(flag, dtype=np.int64)
@@ -380,7 +380,7 @@ class TireTable:
         load, om, p = (np.asarray(x, dtype=float) for x in (load_N, omega_rad_s, pressure_Pa))
         shape = np.broadcast_shapes(load.shape, om.shape, p.shape)
         result, flags = inverse_kernel.solve(packed, _flat(load, shape), _flat(om, shape),
-                                             _flat(p, shape), int(iterations))
+                                             _flat(p, shape), iterations)
         if return_flags:
             return result.reshape(shape), flags.reshape(shape)
         return result.reshape(shape)
