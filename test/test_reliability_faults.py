@@ -99,6 +99,12 @@ def latest_status(peer, node_name):
     return statuses[-1] if statuses else None
 
 
+def latest_level_is(peer, node_name, level):
+    """Tell whether the node's latest status is at ``level`` (False before its first one)."""
+    status = latest_status(peer, node_name)
+    return status is not None and status_level(status) == level
+
+
 def key_values(status):
     return {kv.key: kv.value for kv in status.values}
 
@@ -136,7 +142,8 @@ def test_inputs_vanish_and_come_back(log_dir):
     try:
         feeder = start_feeder([ns], 100, 60)
         assert peer.spin_until(lambda: len(wrenches) >= 50, 60.0), node.output()
-        assert peer.spin_until(lambda: status_level(latest_status(peer, name)) == 0, 10.0)
+        assert peer.spin_until(lambda: latest_level_is(peer, name, 0), 10.0), \
+            latest_status(peer, name)
         # The publisher's process dies: no message says goodbye.
         feeder.kill()
         feeder.wait(timeout=30)
@@ -159,7 +166,8 @@ def test_inputs_vanish_and_come_back(log_dir):
         # A new publisher (another process) appears: outputs resume, the status is OK again.
         feeder = start_feeder([ns], 100, 60)
         assert peer.spin_until(lambda: len(wrenches) >= silent_from + 50, 60.0)
-        assert peer.spin_until(lambda: status_level(latest_status(peer, name)) == 0, 10.0)
+        assert peer.spin_until(lambda: latest_level_is(peer, name, 0), 10.0), \
+            latest_status(peer, name)
         assert latest_status(peer, name).message == 'publishing'
     finally:
         if feeder is not None:
