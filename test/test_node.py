@@ -344,3 +344,30 @@ def test_table_reload_keeps_the_old_table_on_failure(wheel, tmp_path):
             lambda: table_is(good), 20.0)
     finally:
         wheel.peer.set_parameters(NODE, {'table_path': ''})
+
+
+BILLION_LAUGHS = '\n'.join(
+    ['name: &a0 "lol"'] + [f'k{i}: &a{i} [' + ', '.join([f'*a{i - 1}'] * 9) + ']'
+                           for i in range(1, 9)])
+
+
+def test_an_alias_bomb_tire_is_refused_short_and_the_old_table_serves(wheel, tmp_path):
+    # Issue 17: a 425-byte tire YAML of aliases stalled the node 20 s at 4.4 GB, and every
+    # /diagnostics message then carried the expanded value (72 MB).
+    bomb = tmp_path / 'bomb.yaml'
+    bomb.write_text(BILLION_LAUGHS)
+    (result,) = wheel.peer.set_parameters(NODE, {'tire': str(bomb)})
+    try:
+        if result.successful:      # the path is fine; loading the file is the post-set step
+            status = wheel.status_matching(2, 'previous table', timeout=15.0)
+            message = status.message
+        else:
+            message = result.reason
+        assert 'alias' in message or 'anchor' in message, message
+        assert len(message) < 2000
+        wrench, _patch, _state = wheel.send(30.0, 0.02)     # the old table still serves
+        assert wrench.wrench.force.z > 0.0
+        sizes = [len(s.message) for s in diagnostic_statuses(wheel.diagnostics, NODE)]
+        assert max(sizes) < 4000
+    finally:
+        wheel.peer.set_parameters(NODE, {'tire': 'bias_ply_7.50x14'})
