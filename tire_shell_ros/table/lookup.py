@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from tire_shell_ros.model import Flag, SOLUTION_FIELDS, Tire
 from tire_shell_ros.model.groups import dimensionless_groups
 from tire_shell_ros.model.solve import structural_kink_cos_theta0
-from tire_shell_ros.table import inverse_kernel, kernels, table_file
+from tire_shell_ros.table import inverse_kernel, kernels, point_kernel, table_file
 from tire_shell_ros.table.grid import CHUNK, GridPart
 
 # The first boundary above the no-contact segment: the forward contact onset.
@@ -58,6 +58,7 @@ class TireTable:
         self.loss_law: str = header['loss_law']
         self.path = path
         self.fields: tuple[str, ...] = tuple(header['fields'])
+        self.value_fields = self.fields + ('omega_rad_s', 'deflection_m', 'pressure_Pa')
         self.rolling = parts['rolling']
         self.rest = parts.get('rest')
         self.a0 = float(tire.outer_radius_m)
@@ -116,6 +117,9 @@ class TireTable:
                                        float(pressure_Pa))  # type: ignore[arg-type]
         return self._lookup_array(omega_rad_s, deflection_m, pressure_Pa)
 
+    # The node's scalar entry point: one point as plain floats (see the function).
+    lookup_values = point_kernel.lookup_values
+
     def _clamp_scalar(self, omega, deflection, pressure):
         flags = 0
         if omega < 0.0:
@@ -153,13 +157,11 @@ class TireTable:
 
     def _point(self, part, omega, deflection, pressure):
         """One part at one clamped point: (fields row, p0-scaled fields multiplied back, flags)."""
-        if kernels.KERNEL is not None:
-            # Fresh buffers each call: a table may be shared by threads (a node's reload).
-            row = np.empty((1, len(self.fields)))
-            cell = np.empty(1, dtype=np.int64)
-            kernels.run(part, self._scaled, np.array((omega,)), np.array((deflection,)),
-                        np.array((pressure,)), row, cell)
-            return row[0], int(cell[0])
+        if point_kernel.POINT_KERNEL is not None:
+            # A fresh row each call: a table may be shared by threads (a node's reload).
+            row = np.empty(len(self.fields))
+            return row, int(point_kernel.point(part, self._scaled, omega, deflection, pressure,
+                                               row))
         row, cell = part.point(omega, deflection, pressure)
         row = np.array(row, dtype=float)
         row[self._scaled_index] *= pressure
@@ -172,7 +174,8 @@ class TireTable:
         out['speed_mps'] = np.float64(omega * self.a0)
         out['deflection_m'] = np.float64(deflection)
         out['pressure_Pa'] = np.float64(pressure)
-        out['theta0'] = np.float64(math.acos(1.0 - deflection / self.a0))
+        # numpy's arccos, as the vector path's: libm's acos differs by an ulp at ~1 point in 10.
+        out['theta0'] = np.arccos(np.float64(1.0 - deflection / self.a0))
         out['flags'] = np.int64(flags)
         return out
 
@@ -531,6 +534,9 @@ class SidedTable(TireTable):
         # NO_CONTACT only where neither side has a patch; every other flag from either side.
         cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
         return fwd, cell
+
+    # Two parts a point, chosen in Python: the scalar lookup's steps.
+    lookup_values = point_kernel.lookup_values_stepwise
 
     def _scalar_row(self, part, omega, deflection, pressure):
         """Return both sides' parts at one clamped, valid point, combined as in a batch."""
