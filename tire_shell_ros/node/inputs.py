@@ -1,5 +1,5 @@
 """
-The node's inputs as they arrive: the latest message of each, and reading a Float64 from CDR.
+The node's inputs as they arrive: the latest message of each, its time, reading a Float64.
 
 Node layer, no node: ``TireShellNode`` keeps one ``InputSlot`` per input topic and asks
 ``output_policy`` what the slot's content means. A message that cannot be read is the
@@ -17,7 +17,8 @@ class InputSlot:
     The latest message of one input: value, receipt time on the node clock, (sec, nanosec).
 
     ``malformed`` is the ``malformed_input`` text while the latest message could not be read
-    (the value is then the last good one, unused); the next good message clears it.
+    (the value is then the last good one, unused); the next good message clears it. A slot
+    with a value has a receipt time.
     """
 
     __slots__ = ('value', 'received_ns', 'stamp', 'count', 'malformed', 'malformed_count')
@@ -57,3 +58,19 @@ def read_float64(data):
         except Exception:  # rclpy raises RMWError and others: the sender's message is bad
             return None
     return value
+
+
+def clock_reader(clock):
+    """
+    Return a call giving ``clock``'s time as an rcl time point (``.nanoseconds`` [ns]).
+
+    ``Clock.now()`` wraps the reading in an rclpy ``Time``, whose checks cost twice the reading
+    (~2 µs of ~3 µs, twice per output). The handle's ``get_now`` is the same reading
+    (``rcl_clock_get_now``: the ROS time override of use_sim_time included); rclpy calls it
+    inside ``with handle:``, which only guards a handle being destroyed, and rclpy never
+    destroys a clock's. The handle is rclpy's own API: where it is missing, ``now`` serves.
+    """
+    reader = getattr(getattr(clock, 'handle', None), 'get_now', None)
+    if reader is None or not isinstance(getattr(reader(), 'nanoseconds', None), int):
+        return clock.now
+    return reader
