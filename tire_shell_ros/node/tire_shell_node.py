@@ -10,6 +10,7 @@ outside the table are clamped and flagged (WARN).
 """
 
 import functools
+import math
 import sys
 import time
 
@@ -30,9 +31,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from tire_shell_ros import output_policy as policy
 from tire_shell_ros.bag import cdr, cdr_scan
-from tire_shell_ros.model.flags import Flag, flag_names
+from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.node import diagnostics, inputs, parameters
-from tire_shell_ros.node.messages import missing_fields, OutputMessages
+from tire_shell_ros.node.messages import OutputMessages
 from tire_shell_ros.node.recorder import Recorder, unique_bag_path
 from tire_shell_ros.node.runner import run_nodes, StartupError
 from tire_shell_ros.node.table_slot import TableLoadError, TableSlot
@@ -40,6 +41,8 @@ from tire_shell_ros.node.table_slot import TableLoadError, TableSlot
 NODE_NAME = policy.NODE_NAME
 _OUT_OF_TABLE = int(Flag.OUT_OF_TABLE)
 _MODEL_WARN_FLAGS = int(policy.MODEL_WARN_FLAGS)
+# The flags of an estimate that raise a condition (table_range or model).
+_CONDITION_FLAGS = _OUT_OF_TABLE | _MODEL_WARN_FLAGS
 # The fastest a change of state re-publishes /diagnostics [s]; the timer catches the rest.
 _MIN_CHANGE_INTERVAL_S = 0.1
 _FLOAT64_TYPE = 'std_msgs/msg/Float64'
@@ -110,15 +113,23 @@ class TireShellNode(Node):
             self.tables = TableSlot(config, self._report_table, self.get_logger().info)
         except TableLoadError as exc:
             raise StartupError(str(exc)) from None
+        # The per-input lookup's compiled loop, warmed up as TableSlot warms lookup's: loaded
+        # from numba's cache (compiled once after an install, ~2 s), not in the first input.
+        self.table.lookup_values(1.0, 0.02, self.tables.fallback_pressure_Pa)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.inputs = {name: inputs.InputSlot() for name in (
             'wheel_speed', 'wheel_load' if config.vertical_input == 'load' else 'deflection',
             'inflation_pressure')}
+        # The same slots in evaluation order (wheel speed, vertical, pressure), for evaluate.
+        self._slots = tuple(self.inputs.values())
         self.published = 0
         self.rejected = 0
+        # (value_fields, values, flags) of the latest output (TireTable.lookup_values), or None.
         self.last_result = None
         self.outputs = OutputMessages(config.frame_id)
+        # The node clock's reading without rclpy's Time object (``_now_ns``).
+        self._clock_now = inputs.clock_reader(self.get_clock())
 
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=config.qos_depth,
@@ -286,7 +297,8 @@ class TireShellNode(Node):
 
     # ----------------------------------------------------------------- inputs
     def _now_ns(self):
-        return self.get_clock().now().nanoseconds
+        """Return the node clock's time [ns] (ROS time: simulated with use_sim_time)."""
+        return self._clock_now().nanoseconds
 
     @guarded('wheel_speed')
     def on_wheel_speed_cdr(self, data):
@@ -434,26 +446,55 @@ class TireShellNode(Node):
 
     def evaluate(self, now_ns, speed_problem=None):
         """
-        Look the latest inputs up; return ``(result, extra_flags)`` or None for no output.
+        Look the latest inputs up; return ``(values, flags, extra_flags)`` or None for no output.
 
-        Every condition an input can raise is set or cleared here, at each evaluation, so the
-        status after an input depends on that input alone, as ``tire-shell process`` computes
-        it (``output_policy``). ``speed_problem`` is a wheel-speed condition found before the
-        value could be read (a JointState without the wheel joint).
+        ``values`` and ``flags`` are the lookup's (``TireTable.lookup_values``: one float per
+        name of the table's ``value_fields``); ``extra_flags`` are the inputs' own (a stale
+        pressure, a load beyond the table). Every condition an input can raise is set or
+        cleared here, at each evaluation, so the status after an input depends on that input
+        alone, as ``tire-shell process`` computes it (``output_policy``). ``speed_problem`` is
+        a wheel-speed condition found before the value could be read (a JointState without
+        the wheel joint).
         """
         health = self.health
-        if speed_problem is None:
-            omega = self._check_input('wheel_speed', now_ns)
+        conditions = health.conditions
+        speed, vertical_slot, pressure_slot = self._slots
+        omega, vertical, pressure = speed.value, vertical_slot.value, pressure_slot.value
+        timeout_s = self._config.stale_timeout
+        # The common case, decided in one expression: every input gives an output and none of
+        # their conditions is set. output_policy's checks would then return no condition for
+        # each (check_input: a value, not malformed, finite, not stale, not negative;
+        # check_pressure: no message yet, or a fresh, finite one > 0, not malformed), so the
+        # full path below would only clear conditions that are not set. A slot with a value
+        # has its receipt time (InputSlot). Anything else takes the full path, which asks
+        # output_policy.
+        if (speed_problem is None and omega is not None and vertical is not None
+                and speed.malformed is None and vertical_slot.malformed is None
+                and pressure_slot.malformed is None
+                and math.isfinite(omega) and math.isfinite(vertical) and vertical >= 0.0
+                and (now_ns - speed.received_ns) * 1e-9 <= timeout_s
+                and (now_ns - vertical_slot.received_ns) * 1e-9 <= timeout_s
+                and (pressure is None or (
+                    (now_ns - pressure_slot.received_ns) * 1e-9 <= timeout_s
+                    and math.isfinite(pressure) and pressure > 0.0))
+                and 'wheel_speed' not in conditions and self.vertical not in conditions
+                and 'inflation_pressure' not in conditions):
+            if pressure is None:
+                pressure = self.tables.fallback_pressure_Pa
+            extra = 0
         else:
-            self._set_condition('wheel_speed', speed_problem)
-            omega = None
-        vertical = self._check_input(self.vertical, now_ns)
-        pressure, extra = self._pressure(now_ns)
-        if omega is None or vertical is None or pressure is None:
-            # No estimate: the estimate's conditions describe none.
-            health.clear('table_range')
-            health.clear('model')
-            return None
+            if speed_problem is None:
+                omega = self._check_input('wheel_speed', now_ns)
+            else:
+                self._set_condition('wheel_speed', speed_problem)
+                omega = None
+            vertical = self._check_input(self.vertical, now_ns)
+            pressure, extra = self._pressure(now_ns)
+            if omega is None or vertical is None or pressure is None:
+                # No estimate: the estimate's conditions describe none.
+                health.clear('table_range')
+                health.clear('model')
+                return None
         table = self.tables.table
         if self.vertical == 'wheel_load':
             deflection, inverse_flags = policy.load_deflection(table, vertical, omega, pressure)
@@ -461,14 +502,21 @@ class TireShellNode(Node):
             extra |= int(inverse_flags)
         else:
             deflection = vertical
-        result = table.lookup(omega, deflection, pressure)
-        flags = int(result['flags']) | extra
-        bad = missing_fields(result)
+        values, lookup_flags = table.lookup_values(omega, deflection, pressure)
+        flags = lookup_flags | extra
+        outputs = self.outputs
+        if outputs.fields is not table.value_fields:
+            outputs.use_fields(table.value_fields)
+        bad = outputs.missing_fields(values)
         if bad:
             health.clear('table_range')
             health.set('model', policy.level_of('no_solution'), policy.no_solution_text(
                 omega, deflection, pressure, bad, flags))
             return None
+        if (not flags & _CONDITION_FLAGS and 'table_range' not in conditions
+                and 'model' not in conditions):
+            # Nothing to set, nothing set: the two checks below would change nothing.
+            return values, lookup_flags, extra
         if flags & _OUT_OF_TABLE:
             if self._range_text[0] is not table:
                 self._range_text = (table, policy.out_of_table_text(table))
@@ -480,7 +528,7 @@ class TireShellNode(Node):
                        policy.model_flags_text(flags & _MODEL_WARN_FLAGS))
         else:
             health.clear('model')
-        return result, extra
+        return values, lookup_flags, extra
 
     def _evaluate_and_publish(self, now_ns, stamp, speed_problem=None):
         """Evaluate; publish (and record) the outputs; ``stamp`` (sec, nanosec) or None."""
@@ -489,18 +537,18 @@ class TireShellNode(Node):
             self.rejected += 1
             self.publish_diagnostics()
             return
-        result, extra = evaluated
+        values, flags, extra = evaluated
         # The node clock's time at the input's arrival, as rclpy's Time.to_msg() splits it.
         sec, nanosec = stamp if stamp is not None else divmod(now_ns, 1_000_000_000)
         outputs = self.outputs
-        outputs.fill_wrench(result, sec, nanosec)
+        outputs.fill_wrench(values, flags, sec, nanosec)
         wrench_cdr = outputs.wrench
         # An output nobody subscribes to is not filled (counts refresh at 10 Hz); each one is
         # serialized once, and the same bytes are published and recorded.
         wrench, patch, state = self._subscribed
         recorder = self.recorder
         if patch or state or recorder is not None:
-            outputs.fill_arrays(result, extra)
+            outputs.fill_arrays(values, flags | extra)
             patch_cdr, state_cdr = outputs.patch_edges, outputs.tire_state
         if wrench:
             self.wrench_pub.publish(wrench_cdr)
@@ -509,13 +557,14 @@ class TireShellNode(Node):
         if state:
             self.state_pub.publish(state_cdr)
         self.published += 1
-        self.last_result = result
+        self.last_result = (outputs.fields, values, flags)
         if recorder is not None:
             topics = self.topics
             self._record(topics['tire_wrench'], _WRENCH_TYPE, wrench_cdr, now_ns)
             self._record(topics['patch_edges'], _MULTIARRAY_TYPE, patch_cdr, now_ns)
             self._record(topics['tire_state'], _MULTIARRAY_TYPE, state_cdr, now_ns)
-        self.publish_diagnostics()
+        if self.health.version != self._checked_version:
+            self.publish_diagnostics()  # (which returns at once when nothing changed)
 
     # ------------------------------------------------------------ diagnostics
     def report_exception(self, role, exc):
@@ -529,31 +578,6 @@ class TireShellNode(Node):
             self.publish_diagnostics()
         except Exception:  # never raise out of the error path
             pass
-
-    def _key_values(self):
-        config = self._config
-        table = self.table
-        values = [('tire', table.tire.name), ('loss_law', table.loss_law),
-                  ('table', str(table.path or '(in memory)')),
-                  ('publish_mode', config.publish_mode),
-                  ('wheel_speed_source', config.wheel_speed_source)]
-        for name, entry in self.inputs.items():
-            values.append((f'{name}_received', entry.count))
-        values += [('outputs_published', self.published), ('inputs_without_output', self.rejected),
-                   ('malformed_messages', sum(e.malformed_count for e in self.inputs.values()))]
-        result = self.last_result
-        if result is not None:
-            values += [('omega_rad_s', f'{float(result["omega_rad_s"]):.6g}'),
-                       ('deflection_m', f'{float(result["deflection_m"]):.6g}'),
-                       ('pressure_Pa', f'{float(result["pressure_Pa"]):.6g}'),
-                       ('load_N', f'{float(result["load_N"]):.6g}'),
-                       ('drag_N', f'{float(result["drag_N"]):.6g}'),
-                       ('flags', ','.join(flag_names(result['flags'])) or 'none')]
-        recorder = self.recorder
-        values.append(('recording', 'off' if recorder is None else (
-            f'{recorder.path} ({recorder.count} messages)' if recorder.active
-            else f'failed: {recorder.path}: {recorder.error}')))
-        return values
 
     def publish_diagnostics(self, force=False):
         """Publish /diagnostics if the status changed (at most every 0.1 s) or ``force``."""
@@ -574,7 +598,8 @@ class TireShellNode(Node):
         self._last_status_wall = now_wall
         self.diagnostics_pub.publish(diagnostics.status_array(
             self.get_clock().now().to_msg(), self.status_name, self.table.tire.name, level,
-            message, self._key_values()))
+            message, diagnostics.key_values(self._config, self.table, self.inputs, self.published,
+                                            self.rejected, self.last_result, self.recorder)))
 
     @guarded('diagnostics')
     def on_diagnostics_timer(self):
