@@ -5,7 +5,8 @@ For both shipped tires and both loss laws, and a one-part table with a rest part
 and the flags are the scalar ``lookup``'s, bit for bit, as plain Python floats and an int, for
 ordinary and awkward inputs (NaN, ±Inf, -0.0, negative, far outside the table, the grid's
 corners); the vector ``lookup`` agrees as it agrees with the scalar one; and the compiled
-whole-point loop gives what the stepwise path (the one without numba) gives.
+whole-point loops (one part; a SidedTable's sides on either branch) give what the stepwise
+path (the one without numba) gives.
 """
 
 import math
@@ -95,10 +96,13 @@ def test_lookup_values_agrees_with_the_vector_lookup(table):
 
 @pytest.mark.skipif(not point_kernel.available(), reason='numba not installed')
 def test_compiled_point_is_the_stepwise_path(table):
-    if type(table) is not TireTable:
-        pytest.skip('a SidedTable takes the stepwise path itself')
+    below_kink = 0
     for point in points(table, 3000, seed=4):
         values, flags = point_kernel.lookup_values(table, *point)
         stepwise, stepwise_flags = point_kernel.lookup_values_stepwise(table, *point)
         assert flags == stepwise_flags, point
         assert [_bits(v) for v in values] == [_bits(v) for v in stepwise], point
+        if hasattr(table, 'kink_deflection') and flags != point_kernel._INVALID:
+            below_kink += values[-2] < table.kink_deflection(values[-3], values[-1])
+    # A SidedTable's points took both branches (outer parts below H_k, inner above).
+    assert below_kink or not hasattr(table, 'kink_deflection')

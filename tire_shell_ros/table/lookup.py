@@ -535,9 +535,6 @@ class SidedTable(TireTable):
         cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
         return fwd, cell
 
-    # Two parts a point, chosen in Python: the scalar lookup's steps.
-    lookup_values = point_kernel.lookup_values_stepwise
-
     def _scalar_row(self, part, omega, deflection, pressure):
         """Return both sides' parts at one clamped, valid point, combined as in a batch."""
         if part is self.rest:

@@ -8,11 +8,12 @@ numpy scalars ``lookup`` returns costs as much again. Here the same loop body
 takes the point as three floats and a part's arrays packed once (``_pack``):
 
 - ``point``: one clamped, valid point of one part, into a row (``TireTable._point``, under
-  both ``lookup`` and ``lookup_values``);
-- ``lookup_values``: ``TireTable.lookup_values``, the node's entry point, the whole scalar
-  lookup of a one-part table (validate, clamp, flag, interpolate) in one call, its numbers
-  as a list of floats; a point at Ω = 0 with a rest part, and ``SidedTable``, take the same
-  steps in Python (``lookup_values_stepwise``) around ``point``.
+  ``lookup``'s scalar path);
+- ``lookup_values``: ``TireTable.lookup_values``, the node's entry point: the whole scalar
+  lookup (validate, clamp, flag, interpolate; for a ``SidedTable`` both sides of the branch
+  at H_k, combined) in one call, its numbers as a list of floats. A point at Ω = 0 where a
+  rest part answers takes the same steps in Python (``lookup_values_stepwise``) around
+  ``point``; ``test/test_table_point.py`` holds all three to the scalar ``lookup``.
 
 Without numba ``POINT_KERNEL`` is None: ``point`` is not used, ``lookup_values`` is stepwise.
 """
@@ -38,8 +39,20 @@ _AXES = 8
 _N_O, _N_P, _ROWS, _SEGMENTS, _B_COLUMNS, _T_COLUMNS, _BIT_REVERSED, _BIT_OUT, _BIT_INVALID, \
     _HAS_REST = range(10)
 _COUNTS = 10
-# lookup_values' answer for "not here: the rest part answers this point" (flags are >= 0).
+# lookup_values' answer for "not here: the rest part answers this point" (flags are >= 0),
+# and _clamp's other outcomes.
 _AT_REST = -1
+_VALID = 0
+_INVALID_POINT = 1
+# A SidedTable's packing (``_pack_sided``): floats WA/Ω², PA/p0, KA, a0, then each side
+# part's floats; ints: the flag NO_CONTACT, the counts of aft and summed fields, where each
+# part's floats, then ints, start and end (2 × (_SIDES + 1)), each part's ints, the fields.
+_S_WA, _S_PA, _S_KA, _S_A0 = range(4)
+_S_FLOATS = 4
+_S_NO_CONTACT, _S_AFT, _S_SUMMED = range(3)
+_S_OFFSETS = 3
+_SIDES = 4
+SIDE_PARTS = ('fwd_inner', 'aft_inner', 'fwd_outer', 'aft_outer')
 
 
 @jitable
@@ -76,22 +89,17 @@ def _point_loop(omega, deflection, pressure, data, idata, values, cell_flags, sc
     return flags[0]
 
 
-def _values_loop(omega, deflection, pressure, data, idata, values, cell_flags, scaled, out):
+@jitable
+def _clamp(omega, deflection, pressure, data, idata):
     """
-    ``lookup_values`` of a one-part table into ``out`` (F + 3); return the flags.
+    ``TireTable._clamp_scalar`` after ``_lookup_scalar``'s validation, test for test.
 
-    ``TireTable._lookup_scalar``'s steps, test for test: the same validation, the same clamps
-    in the same order (``_clamp_scalar``), then the rolling part's point; ``_AT_REST`` where
-    the rest part answers instead (nothing written).
+    Returns (status, Ω, H, p0, flags): status ``_VALID``, ``_INVALID_POINT`` (the inputs
+    untouched) or ``_AT_REST`` (the rest part answers); the limits are ``data``'s part's.
     """
-    n = values.shape[1]
     if not (math.isfinite(omega) and math.isfinite(deflection) and math.isfinite(pressure)
             and deflection >= 0.0 and pressure >= 0.0):
-        out[:n] = math.nan
-        out[n] = omega
-        out[n + 1] = deflection
-        out[n + 2] = pressure
-        return idata[_BIT_INVALID]
+        return _INVALID_POINT, omega, deflection, pressure, idata[_BIT_INVALID]
     flags = 0
     if omega < 0.0:
         omega = -omega
@@ -109,19 +117,91 @@ def _values_loop(omega, deflection, pressure, data, idata, values, cell_flags, s
     elif pressure < data[_P_MIN]:
         pressure, flags = data[_P_MIN], flags | idata[_BIT_OUT]
     if omega == 0.0 and idata[_HAS_REST]:
-        return _AT_REST
-    out[n] = omega
-    out[n + 1] = deflection
-    out[n + 2] = pressure
+        return _AT_REST, omega, deflection, pressure, flags
+    return _VALID, omega, deflection, pressure, flags
+
+
+@jitable
+def _start(omega, deflection, pressure, data, idata, n, out):
+    """Validate and clamp; write the Ω, H, p0 used (NaN fields where invalid) after ``n``."""
+    status, omega, deflection, pressure, flags = _clamp(omega, deflection, pressure, data,
+                                                        idata)
+    if status == _INVALID_POINT:
+        out[:n] = math.nan
+    if status != _AT_REST:
+        out[n] = omega
+        out[n + 1] = deflection
+        out[n + 2] = pressure
+    return status, omega, deflection, pressure, flags
+
+
+def _values_loop(omega, deflection, pressure, data, idata, values, cell_flags, scaled, out):
+    """
+    ``lookup_values`` of a one-part table into ``out`` (F + 3); return the flags.
+
+    ``TireTable._lookup_scalar``'s steps: validate, clamp, the rolling part's point;
+    ``_AT_REST`` where the rest part answers instead (the stepwise path takes it).
+    """
+    status, omega, deflection, pressure, flags = _start(omega, deflection, pressure, data,
+                                                        idata, values.shape[1], out)
+    if status != _VALID:
+        return _AT_REST if status == _AT_REST else flags
     return flags | _point_loop(omega, deflection, pressure, data, idata, values, cell_flags,
                                scaled, out)
 
 
+def _sided_loop(omega, deflection, pressure, data, idata, values0, cells0, values1, cells1,
+                values2, cells2, values3, cells3, scaled, out):
+    """
+    ``lookup_values`` of a ``SidedTable`` into ``out`` (F + 3); return the flags.
+
+    ``SidedTable._scalar_row``'s steps: the inner parts (0 forward, 1 aft) at H >= H_k, the
+    outer ones (2, 3) below, H_k as ``SidedTable.kink_deflection`` computes it, operation for
+    operation; the aft part's edge fields, the sum of the sides' load, drag and moment, and
+    the sides' cell flags combined as there. ``_AT_REST`` where the rest part answers.
+    """
+    n = values0.shape[1]
+    bounds = idata[_S_OFFSETS:_S_OFFSETS + 2 * _SIDES + 2]
+    status, omega, deflection, pressure, flags = _start(
+        omega, deflection, pressure, data[bounds[0]:bounds[1]],
+        idata[bounds[_SIDES + 1]:bounds[_SIDES + 2]], n, out)
+    if status != _VALID:
+        return _AT_REST if status == _AT_REST else flags
+    # SidedTable.kink_deflection: model.solve.structural_kink_cos_theta0 at WA, KA, PA.
+    wa = data[_S_WA] * omega * omega
+    pa = data[_S_PA] * pressure
+    offset = wa * (1.0 + pa / (1.0 + data[_S_KA]))
+    b = 2.0 * wa - 16.0
+    root = (-b + math.sqrt(b * b + 96.0 * (1.0 + wa + offset))) / 48.0
+    kink = data[_S_A0] * (1.0 - 1.0 / math.sqrt(root))
+    forward, aft = (2, 3) if deflection < kink else (0, 1)
+    row = np.empty(n)
+    f_cell = _point_loop(omega, deflection, pressure, data[bounds[forward]:bounds[forward + 1]],
+                         idata[bounds[_SIDES + 1 + forward]:bounds[_SIDES + 2 + forward]],
+                         values2 if forward == 2 else values0,
+                         cells2 if forward == 2 else cells0, scaled, out)
+    a_cell = _point_loop(omega, deflection, pressure, data[bounds[aft]:bounds[aft + 1]],
+                         idata[bounds[_SIDES + 1 + aft]:bounds[_SIDES + 2 + aft]],
+                         values3 if aft == 3 else values1, cells3 if aft == 3 else cells1,
+                         scaled, row)
+    at = _S_OFFSETS + 2 * _SIDES + 2
+    for k in range(idata[_S_AFT]):
+        out[idata[at + k]] = row[idata[at + k]]
+    at += idata[_S_AFT]
+    for k in range(idata[_S_SUMMED]):
+        out[idata[at + k]] += row[idata[at + k]]
+    no_contact = idata[_S_NO_CONTACT]
+    cell = ((f_cell | a_cell) & ~no_contact) | (f_cell & a_cell & no_contact)
+    return flags | cell
+
+
 POINT_KERNEL = None
 VALUES_KERNEL = None
+SIDED_KERNEL = None
 if numba is not None:  # pragma: no cover
     POINT_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_point_loop)
     VALUES_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_values_loop)
+    SIDED_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_sided_loop)
 
 # Each part's packed arguments, made on its first point; they go with the part.
 _ARGUMENTS = weakref.WeakKeyDictionary()
@@ -176,12 +256,13 @@ def lookup_values(table, omega_rad_s, deflection_m, pressure_Pa):
     One point as a node needs it: ``(values, flags)``, ``TireTable.lookup``'s numbers as floats.
 
     ``TireTable.lookup_values``: the scalar ``lookup`` without its dict of numpy scalars, the
-    same steps (validate, clamp, the part's row, cell flags), so the same numbers bit for bit.
+    same steps (validate, clamp, the parts' rows, cell flags), so the same numbers bit for
+    bit.
 
     Parameters
     ----------
     table : lookup.TireTable
-        The table (its rolling part is packed on the first call).
+        The table, a ``SidedTable`` too (its parts are packed on the first call).
     omega_rad_s, deflection_m, pressure_Pa : float
         Plain floats: Ω [rad/s], H [m], p0 [Pa].
 
@@ -194,23 +275,47 @@ def lookup_values(table, omega_rad_s, deflection_m, pressure_Pa):
         As ``lookup``'s ``flags``.
 
     """
-    arguments = table.__dict__.get('_point_arguments')
-    if arguments is None:
+    packed = table.__dict__.get('_point_arguments')
+    if packed is None:
         if VALUES_KERNEL is None:
             return lookup_values_stepwise(table, omega_rad_s, deflection_m, pressure_Pa)
         # Two threads may both pack; either result serves.
-        arguments = table._point_arguments = (*_pack(table.rolling, table.rest is not None),
-                                              table._scaled)
+        packed = table._point_arguments = _pack_table(table)
+    kernel, arguments = packed
     # A fresh buffer each call: a table may be shared by threads (a node's reload).
     out = np.empty(len(table.value_fields))
-    flags = VALUES_KERNEL(omega_rad_s, deflection_m, pressure_Pa, *arguments, out)
+    flags = kernel(omega_rad_s, deflection_m, pressure_Pa, *arguments, out)
     if flags == _AT_REST:
         return lookup_values_stepwise(table, omega_rad_s, deflection_m, pressure_Pa)
     return out.tolist(), int(flags)
 
 
+def _pack_table(table):
+    """Return (kernel, its arguments after the point but ``out``) for ``table``."""
+    has_rest = table.rest is not None
+    parts = getattr(table, 'parts', {})
+    if not all(name in parts for name in SIDE_PARTS):
+        return VALUES_KERNEL, (*_pack(table.rolling, has_rest), table._scaled)
+    # A SidedTable: its four side parts, each packed as one part, in one float and one int
+    # array (the values and cell flags stay each part's own).
+    packs = [_pack(parts[name], has_rest) for name in SIDE_PARTS]
+    floats = [np.array([table._wa_per_omega2, table._pa_per_pa, table._ka, table.a0])]
+    floats += [pack[0] for pack in packs]
+    ints = [pack[1] for pack in packs]
+    f_ends = np.cumsum([len(a) for a in floats])
+    head = 2 * _SIDES + 2
+    fields = [*table._aft, *table._summed]
+    i_ends = _S_OFFSETS + head + len(fields) + np.cumsum([0] + [len(a) for a in ints])
+    header = np.array([int(Flag.NO_CONTACT), len(table._aft), len(table._summed),
+                       *f_ends, *i_ends, *fields], dtype=np.int64)
+    assert len(header) == i_ends[0]
+    arrays = [array for pack in packs for array in pack[2:]]
+    return SIDED_KERNEL, (np.concatenate(floats), np.concatenate([header, *ints]), *arrays,
+                          table._scaled)
+
+
 def lookup_values_stepwise(table, omega_rad_s, deflection_m, pressure_Pa):
-    """``lookup_values`` by the scalar lookup's own steps (any table; ``SidedTable``'s)."""
+    """``lookup_values`` by the scalar lookup's own steps (any table; without numba)."""
     if not (math.isfinite(omega_rad_s) and math.isfinite(deflection_m)
             and math.isfinite(pressure_Pa) and deflection_m >= 0.0 and pressure_Pa >= 0.0):
         values = [math.nan] * len(table.fields)
