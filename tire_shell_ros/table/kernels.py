@@ -1,5 +1,5 @@
 """
-Compiled lookup loop (numba), the same arithmetic as ``GridPart.point`` for every point.
+Compiled lookup loop (numba), and the per-point arithmetic it shares with ``GridPart.point``.
 
 numba is optional: without it (``KERNEL is None``) lookups use the numpy path of ``grid.py``,
 which gives the same numbers, about 10x slower in batches. ``cache=True`` keeps the compiled
@@ -12,7 +12,8 @@ so two cores give about twice the points per second. Small batches and single po
 the serial loop: starting the pool costs more than they take.
 
 The inverse, ``deflection_for_load``, has loops of its own (``inverse_kernel``) on the same
-per-point arithmetic, sharing ``jitable`` and the pool's lock from here.
+per-point functions (``cell``, ``boundary``, ``corner_rows``), sharing ``jitable`` and the
+pool's lock from here.
 """
 
 import math
@@ -41,16 +42,76 @@ CHUNK_POINTS = 4096
 POOL_LOCK = threading.Lock()
 
 
-@jitable
-def _corner_rows(node, weight, t, seg, count, offset, rows, node_t0, node_scale):
-    """
-    One cell corner's share of a point: rows (b, b + 1, c) of ``values`` and their weights.
+# ---------------------------------------------------------------- one point's arithmetic
+# One copy of the per-point arithmetic for the three places that evaluate a table one point at
+# a time: ``GridPart.point`` (``jitable`` functions are plain Python when Python calls them),
+# the lookup loop below and the inverse's loops (``inverse_kernel``), into which numba compiles
+# them. numba's cache keys a compiled loop on its own file only: after editing one of these,
+# clear ``__pycache__`` before running ``inverse_kernel`` from a source tree (an install writes
+# fresh files, which recompiles every loop).
 
-    Inside the node's column of rows: linear between rows b and b + 1 (c = b + 1, weight 0).
-    Below its first row (a < 0): the quadratic through rows b, b + 1, b + 2 (see GridPart),
-    f0 + a (f1 - f0) + q (f2 - 2 f1 + f0) with q = a (a - 1) / 2, regrouped by row.
+
+@jitable
+def hermite(fo):
     """
-    u = (t - node_t0[node, seg]) * node_scale[node, seg] * (count - 1)
+    Cubic Hermite weights at the fraction ``fo`` along Ω of a cell (scalars or numpy arrays).
+
+    In order, the weights of B(Ω_i), ΔΩ·dB/dΩ(Ω_i), B(Ω_i+1), ΔΩ·dB/dΩ(Ω_i+1): exact for the
+    Ω² dependence of the onset, where linear interpolation in Ω is not.
+    """
+    fo2 = fo * fo
+    fo3 = fo2 * fo
+    return 2.0 * fo3 - 3.0 * fo2 + 1.0, fo3 - 2.0 * fo2 + fo, 3.0 * fo2 - 2.0 * fo3, fo3 - fo2
+
+
+@jitable
+def cell(omega, pressure, o_min, o_inv, n_o, p_min, p_inv, n_p):
+    """
+    Locate a clamped point in a part's uniform (Ω, p0) axes: its cell's corners and weights.
+
+    Returns ``(nodes, weights, h_weights, fp)``: the flat node indices i·n_p + j of the
+    corners (i, j), (i, j + 1), (i + 1, j), (i + 1, j + 1) (a one-node axis repeats its node),
+    their bilinear weights, ``hermite`` at the fraction along Ω and the fraction fp along p0
+    (both for ``boundary``).
+    """
+    x = (omega - o_min) * o_inv
+    i = min(int(x), max(n_o - 2, 0))
+    fo = x - i
+    y = (pressure - p_min) * p_inv
+    j = min(int(y), max(n_p - 2, 0))
+    fp = y - j
+    i1 = min(i + 1, n_o - 1)
+    j1 = min(j + 1, n_p - 1)
+    go = 1.0 - fo
+    gp = 1.0 - fp
+    return ((i * n_p + j, i * n_p + j1, i1 * n_p + j, i1 * n_p + j1),
+            (go * gp, go * fp, fo * gp, fo * fp), hermite(fo), fp)
+
+
+@jitable
+def boundary(h_weights, fp, b00, s00, b01, s01, b10, s10, b11, s11):
+    """
+    One segment boundary [m] at a point, unclamped: cubic Hermite in Ω, then linear in p0.
+
+    ``b..`` and ``s..`` are the boundary and its Ω slope (times ΔΩ) at the corners of ``cell``,
+    in its order; ``h_weights`` its Hermite weights. Scalars or numpy arrays.
+    """
+    h00, h10, h01, h11 = h_weights
+    b_lo = h00 * b00 + h10 * s00 + h01 * b10 + h11 * s10
+    b_hi = h00 * b01 + h10 * s01 + h01 * b11 + h11 * s11
+    return b_lo + fp * (b_hi - b_lo)
+
+
+@jitable
+def segment_row(t, t0, scale, count):
+    """
+    Row m (0..count - 2) of a corner node's segment at coordinate t, and the fraction past it.
+
+    Returns (m, a, held): the node's rows sit at uniform steps of t from its own t0 (``grid``),
+    ``scale`` = 1/(1 - t0); a < 0 below the first row (an onset under H = 0), held at 1 past
+    the last row (``held`` True).
+    """
+    u = (t - t0) * scale * (count - 1)
     m = int(math.floor(u))
     if m < 0:
         m = 0
@@ -58,13 +119,28 @@ def _corner_rows(node, weight, t, seg, count, offset, rows, node_t0, node_scale)
         m = count - 2
     a = u - m
     if a > 1.0:
-        a = 1.0
+        return m, 1.0, True
+    return m, a, False
+
+
+@jitable
+def corner_rows(node, weight, t, count, offset, rows, t0, scale):
+    """
+    One cell corner's share of a point: rows (b, b + 1, c) of ``values`` and their weights.
+
+    Returns (b, w_b, w_b1, w_c, c, a, held), the last two those of ``segment_row``. Inside
+    the node's column of rows: linear between rows b and b + 1 (c = b + 1, weight 0). Below
+    its first row (a < 0): the quadratic through rows b, b + 1, b + 2 (see GridPart),
+    f0 + a (f1 - f0) + q (f2 - 2 f1 + f0) with q = a (a - 1) / 2, regrouped by row.
+    """
+    m, a, held = segment_row(t, t0, scale, count)
     base = node * rows + offset + m
     if a < 0.0:
         q = 0.5 * a * (a - 1.0)
-        return base, weight * (1.0 - a + q), weight * (a - 2.0 * q), weight * q, base + 2
+        return (base, weight * (1.0 - a + q), weight * (a - 2.0 * q), weight * q, base + 2, a,
+                held)
     wa = weight * a
-    return base, weight - wa, wa, 0.0, base + 1
+    return base, weight - wa, wa, 0.0, base + 1, a, held
 
 
 @jitable
@@ -75,36 +151,22 @@ def _lookup_range(start, stop, om, hh, pp, o_min, o_inv, n_o, p_min, p_inv, n_p,
     n_fields = values.shape[1]
     segments = seg_nodes.shape[0]
     for n in range(start, stop):
-        omega, deflection, pressure = om[n], hh[n], pp[n]
-        x = (omega - o_min) * o_inv
-        i = min(int(x), max(n_o - 2, 0))
-        fo = x - i
-        y = (pressure - p_min) * p_inv
-        j = min(int(y), max(n_p - 2, 0))
-        fp = y - j
-        i1 = min(i + 1, n_o - 1)
-        j1 = min(j + 1, n_p - 1)
-        fo2 = fo * fo
-        fo3 = fo2 * fo
-        h00 = 2.0 * fo3 - 3.0 * fo2 + 1.0
-        h10 = fo3 - 2.0 * fo2 + fo
-        h01 = 3.0 * fo2 - 2.0 * fo3
-        h11 = fo3 - fo2
-        k00 = i * n_p + j
-        k01 = i * n_p + j1
-        k10 = i1 * n_p + j
-        k11 = i1 * n_p + j1
+        deflection, pressure = hh[n], pp[n]
+        (k00, k01, k10, k11), (w00, w01, w10, w11), h_weights, fp = cell(
+            om[n], pressure, o_min, o_inv, n_o, p_min, p_inv, n_p)
+        # The segment of H, each inner boundary clamped to [previous one, H_max] as it comes
+        # (the segments stay ordered); origin: the segment's lower boundary before that clamp
+        # where it lies below (a root map starts at an onset under H = 0). Inline, not a
+        # function: as one, numba's loop ran ~25 % slower.
         seg = 0
         lo = h_min
         origin = h_min
         hi = h_max
         prev = h_min
         for k in range(1, segments):
-            b_lo = h00 * bounds[k00, k] + h10 * slopes[k00, k] + h01 * bounds[k10, k] \
-                + h11 * slopes[k10, k]
-            b_hi = h00 * bounds[k01, k] + h10 * slopes[k01, k] + h01 * bounds[k11, k] \
-                + h11 * slopes[k11, k]
-            raw = b_lo + fp * (b_hi - b_lo)
+            raw = boundary(h_weights, fp, bounds[k00, k], slopes[k00, k], bounds[k01, k],
+                           slopes[k01, k], bounds[k10, k], slopes[k10, k], bounds[k11, k],
+                           slopes[k11, k])
             bk = raw
             if raw < prev:
                 bk = prev
@@ -129,16 +191,14 @@ def _lookup_range(start, stop, om, hh, pp, o_min, o_inv, n_o, p_min, p_inv, n_p,
             t = min(max(r, 0.0), 1.0)
         count = seg_nodes[seg]
         offset = offsets[seg]
-        go = 1.0 - fo
-        gp = 1.0 - fp
-        b0, u0, v0, w0, c0 = _corner_rows(k00, go * gp, t, seg, count, offset, rows, node_t0,
-                                          node_scale)
-        b1, u1, v1, w1, c1 = _corner_rows(k01, go * fp, t, seg, count, offset, rows, node_t0,
-                                          node_scale)
-        b2, u2, v2, w2, c2 = _corner_rows(k10, fo * gp, t, seg, count, offset, rows, node_t0,
-                                          node_scale)
-        b3, u3, v3, w3, c3 = _corner_rows(k11, fo * fp, t, seg, count, offset, rows, node_t0,
-                                          node_scale)
+        b0, u0, v0, w0, c0, _a0, _held0 = corner_rows(k00, w00, t, count, offset, rows,
+                                                      node_t0[k00, seg], node_scale[k00, seg])
+        b1, u1, v1, w1, c1, _a1, _held1 = corner_rows(k01, w01, t, count, offset, rows,
+                                                      node_t0[k01, seg], node_scale[k01, seg])
+        b2, u2, v2, w2, c2, _a2, _held2 = corner_rows(k10, w10, t, count, offset, rows,
+                                                      node_t0[k10, seg], node_scale[k10, seg])
+        b3, u3, v3, w3, c3, _a3, _held3 = corner_rows(k11, w11, t, count, offset, rows,
+                                                      node_t0[k11, seg], node_scale[k11, seg])
         # One pass over the fields, one store each: the 12 rows are independent loads.
         for f in range(n_fields):
             acc = (u0 * values[b0, f] + v0 * values[b0 + 1, f] + w0 * values[c0, f]
@@ -234,5 +294,6 @@ def available():
     return KERNEL is not None
 
 
-__all__ = ['available', 'CHUNK_POINTS', 'CLAMP_KERNEL', 'jitable', 'KERNEL', 'PARALLEL_KERNEL',
-           'PARALLEL_MIN_POINTS', 'POOL_LOCK', 'run', 'threads']
+__all__ = ['available', 'boundary', 'cell', 'CHUNK_POINTS', 'CLAMP_KERNEL', 'corner_rows',
+           'hermite', 'jitable', 'KERNEL', 'PARALLEL_KERNEL',
+           'PARALLEL_MIN_POINTS', 'POOL_LOCK', 'run', 'segment_row', 'threads']
