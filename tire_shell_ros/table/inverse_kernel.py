@@ -4,8 +4,8 @@ Compiled inverse of a table (numba): the deflection that carries a load, by safe
 ``TireTable.deflection_for_load`` solves load(H) = L at each (Ω, p0) on the table's own
 interpolant, the one ``kernels`` evaluates: per point the cell, its weights and the segment
 boundaries are found once, then each iterate costs one segment search and the 12 rows of the
-load column (the same arithmetic as ``kernels._lookup_range``, so the load found here is the
-load ``lookup`` returns at the answer, bit for bit).
+load column (``kernels``' per-point functions, the ones ``kernels._lookup_range`` calls, so the
+load found here is the load ``lookup`` returns at the answer, bit for bit).
 
 Why Newton in the segment coordinate t: above an onset the load grows like sqrt(H - onset)
 (``grid``), so in H its slope is infinite at the onset and Newton in H crawls there; in t the
@@ -147,50 +147,33 @@ def pack(parts, roles, kink, clamp, a0):
 @jitable
 def _setup_slot(s, q, omega, pressure, hi, hf, data, cf, ci):
     """Store part ``q``'s cell, weights and segments (lo, hi, origin) at (Ω, p0) in slot s."""
-    n_o, n_p, segments = hi[q, _N_O], hi[q, _N_P], hi[q, _K]
+    n_p, segments = hi[q, _N_P], hi[q, _K]
     h_min, h_max = hf[q, _H_MIN], hf[q, _H_MAX]
-    # As kernels._lookup_range, operation for operation.
-    x = (omega - hf[q, _O_MIN]) * hf[q, _O_INV]
-    i = min(int(x), max(n_o - 2, 0))
-    fo = x - i
-    y = (pressure - hf[q, _P_MIN]) * hf[q, _P_INV]
-    j = min(int(y), max(n_p - 2, 0))
-    fp = y - j
-    i1 = min(i + 1, n_o - 1)
-    j1 = min(j + 1, n_p - 1)
-    fo2 = fo * fo
-    fo3 = fo2 * fo
-    h00 = 2.0 * fo3 - 3.0 * fo2 + 1.0
-    h10 = fo3 - 2.0 * fo2 + fo
-    h01 = 3.0 * fo2 - 2.0 * fo3
-    h11 = fo3 - fo2
-    k00 = i * n_p + j
-    k01 = i * n_p + j1
-    k10 = i1 * n_p + j
-    k11 = i1 * n_p + j1
-    go = 1.0 - fo
-    gp = 1.0 - fp
-    cf[s, 0] = go * gp
-    cf[s, 1] = go * fp
-    cf[s, 2] = fo * gp
-    cf[s, 3] = fo * fp
+    (k00, k01, k10, k11), (w00, w01, w10, w11), h_weights, fp = kernels.cell(
+        omega, pressure, hf[q, _O_MIN], hf[q, _O_INV], hi[q, _N_O], hf[q, _P_MIN],
+        hf[q, _P_INV], n_p)
+    cf[s, 0] = w00
+    cf[s, 1] = w01
+    cf[s, 2] = w10
+    cf[s, 3] = w11
     ci[s, 0] = k00
     ci[s, 1] = k01
     ci[s, 2] = k10
     ci[s, 3] = k11
     ci[s, 4] = q
     ci[s, 5] = segments
+    # Offsets in ``data`` of the boundaries (ob) and slopes (os_), of each corner node's row.
     stride = segments + 1
     ob, os_ = hi[q, _OFF_B], hi[q, _OFF_S]
+    r00, r01, r10, r11 = k00 * stride, k01 * stride, k10 * stride, k11 * stride
     cf[s, 4] = h_min
     cf[s, 6] = h_min
     prev = h_min
+    # Every segment's boundaries, ordered as kernels._lookup_range orders them (it stops at H's).
     for k in range(1, segments):
-        b_lo = h00 * data[ob + k00 * stride + k] + h10 * data[os_ + k00 * stride + k] \
-            + h01 * data[ob + k10 * stride + k] + h11 * data[os_ + k10 * stride + k]
-        b_hi = h00 * data[ob + k01 * stride + k] + h10 * data[os_ + k01 * stride + k] \
-            + h01 * data[ob + k11 * stride + k] + h11 * data[os_ + k11 * stride + k]
-        raw = b_lo + fp * (b_hi - b_lo)
+        raw = kernels.boundary(h_weights, fp, data[ob + r00 + k], data[os_ + r00 + k],
+                               data[ob + r01 + k], data[os_ + r01 + k], data[ob + r10 + k],
+                               data[os_ + r10 + k], data[ob + r11 + k], data[os_ + r11 + k])
         bk = raw
         if raw < prev:
             bk = prev
@@ -204,35 +187,25 @@ def _setup_slot(s, q, omega, pressure, hi, hf, data, cf, ci):
 
 
 @jitable
-def _corner(node, weight, t, seg, count, offset, rows, t0, scale, load):
+def _corner(node, weight, t, count, offset, rows, t0, scale, load):
     """
-    One cell corner's rows and weights (``kernels._corner_rows``, same arithmetic) and slope.
+    One cell corner's rows and weights (``kernels.corner_rows``) and the slope of its share.
 
     The slope is d(share)/dt: weight·(f1 - f0)·du/dt between rows, the quadratic's derivative
     below the first row, 0 past the last row (the value is held there).
     """
+    base, u, v, w, c, a, held = kernels.corner_rows(node, weight, t, count, offset, rows, t0,
+                                                    scale)
     du = scale * (count - 1)
-    u = (t - t0) * scale * (count - 1)
-    m = int(math.floor(u))
-    if m < 0:
-        m = 0
-    elif m > count - 2:
-        m = count - 2
-    a = u - m
-    held = a > 1.0
-    if held:
-        a = 1.0
-    base = node * rows + offset + m
     f0 = load[base]
     f1 = load[base + 1]
     if a < 0.0:
-        q = 0.5 * a * (a - 1.0)
-        f2 = load[base + 2]
-        slope = weight * ((f1 - f0) + (a - 0.5) * (f2 - 2.0 * f1 + f0)) * du
-        return base, weight * (1.0 - a + q), weight * (a - 2.0 * q), weight * q, base + 2, slope
-    wa = weight * a
-    slope = 0.0 if held else weight * (f1 - f0) * du
-    return base, weight - wa, wa, 0.0, base + 1, slope
+        slope = weight * ((f1 - f0) + (a - 0.5) * (load[base + 2] - 2.0 * f1 + f0)) * du
+    elif held:
+        slope = 0.0
+    else:
+        slope = weight * (f1 - f0) * du
+    return base, u, v, w, c, slope
 
 
 @jitable
@@ -256,6 +229,8 @@ def _slot_load(s, deflection, pressure, hi, data, idata, cf, ci):
     top = cf[s, 4 + 3 * seg + 1]
     anchored = idata[hi[q, _OFF_ANCH] + seg] != 0
     inv_power = data[hi[q, _OFF_IP] + seg]
+    # kernels._lookup_range's t, and dt/dH. Inline: as a function shared with it, the
+    # structural table's inverse ran ~4 % slower.
     if anchored:
         base = cf[s, 4 + 3 * seg + 2]
         span = top - base
@@ -275,17 +250,18 @@ def _slot_load(s, deflection, pressure, hi, data, idata, cf, ci):
     ot0 = hi[q, _OFF_T0] + seg
     osc = hi[q, _OFF_SC] + seg
     load = data[hi[q, _OFF_LOAD]:]
+    # The 4 corners written out: as a loop over them the inverse ran ~3 % slower.
     k00, k01, k10, k11 = ci[s, 0], ci[s, 1], ci[s, 2], ci[s, 3]
-    b0, u0, v0, w0, c0, d0 = _corner(k00, cf[s, 0], t, seg, count, offset, rows,
+    b0, u0, v0, w0, c0, d0 = _corner(k00, cf[s, 0], t, count, offset, rows,
                                      data[ot0 + k00 * segments], data[osc + k00 * segments],
                                      load)
-    b1, u1, v1, w1, c1, d1 = _corner(k01, cf[s, 1], t, seg, count, offset, rows,
+    b1, u1, v1, w1, c1, d1 = _corner(k01, cf[s, 1], t, count, offset, rows,
                                      data[ot0 + k01 * segments], data[osc + k01 * segments],
                                      load)
-    b2, u2, v2, w2, c2, d2 = _corner(k10, cf[s, 2], t, seg, count, offset, rows,
+    b2, u2, v2, w2, c2, d2 = _corner(k10, cf[s, 2], t, count, offset, rows,
                                      data[ot0 + k10 * segments], data[osc + k10 * segments],
                                      load)
-    b3, u3, v3, w3, c3, d3 = _corner(k11, cf[s, 3], t, seg, count, offset, rows,
+    b3, u3, v3, w3, c3, d3 = _corner(k11, cf[s, 3], t, count, offset, rows,
                                      data[ot0 + k11 * segments], data[osc + k11 * segments],
                                      load)
     # The forward kernel's sum, term for term and in its order.
