@@ -1,5 +1,5 @@
 """
-The interpolation engine: one tabulated part of a table over (Ω, H, p0), pure numpy.
+The interpolation engine: one tabulated part of a table over (Ω, H, p0), in numpy.
 
 A part stores node values on uniform axes of wheel speed Ω and inflation pressure p0. The
 deflection axis is not one uniform axis: at each (Ω, p0) node it is cut at the *boundaries*
@@ -18,14 +18,14 @@ Lookup finds the cell arithmetically (uniform axes, precomputed strides), interp
 boundaries at (Ω, p0) (cubic Hermite in Ω, exact for the Ω² dependence of the onset, linear in
 p0), picks the segment, and interpolates every stored field trilinearly in (Ω, t, p0) with the
 8 corner rows of one C-contiguous (cells, fields) array. Flags are never interpolated: each cell
-carries the OR of its 8 corner flags.
+carries the OR of its 8 corner flags. One point at a time (``GridPart.point``) it runs the
+per-point functions of ``kernels`` as plain Python, the ones the compiled loops run.
 """
-
-import math
 
 import numpy as np
 
 from tire_shell_ros.model.flags import Flag
+from tire_shell_ros.table import kernels
 
 # Segment coordinate maps: t = ((H - origin)/(hi - origin))**(1/power).
 SEGMENT_MAPS = {'linear': 1, 'sqrt': 2, 'root3': 3, 'root4': 4}
@@ -335,18 +335,12 @@ class GridPart:
         """Interpolate the stored (unclamped) boundaries: cubic Hermite in Ω, linear in p0."""
         i1 = np.minimum(i + 1, self.n_o - 1)
         j1 = np.minimum(j + 1, self.n_p - 1)
-        fo2 = fo * fo
-        fo3 = fo2 * fo
-        h00 = (2.0 * fo3 - 3.0 * fo2 + 1.0)[:, None]
-        h10 = (fo3 - 2.0 * fo2 + fo)[:, None]
-        h01 = (3.0 * fo2 - 2.0 * fo3)[:, None]
-        h11 = (fo3 - fo2)[:, None]
+        h_weights = tuple(h[:, None] for h in kernels.hermite(fo))
         fb, fs = self.flat_bounds, self.flat_slopes
         k00, k10 = i * self.n_p + j, i1 * self.n_p + j
         k01, k11 = i * self.n_p + j1, i1 * self.n_p + j1
-        b_lo = h00 * fb[k00] + h10 * fs[k00] + h01 * fb[k10] + h11 * fs[k10]
-        b_hi = h00 * fb[k01] + h10 * fs[k01] + h01 * fb[k11] + h11 * fs[k11]
-        return b_lo + fp[:, None] * (b_hi - b_lo)
+        return kernels.boundary(h_weights, fp[:, None], fb[k00], fs[k00], fb[k01], fs[k01],
+                                fb[k10], fs[k10], fb[k11], fs[k11])
 
     def interpolate(self, bases, fracs, fo, fp, column=None):
         """Interpolate all fields (or one ``column``) at located points: (N, F) values, flags."""
@@ -384,33 +378,19 @@ class GridPart:
     # ---------------------------------------------------------------- scalar path
     def point(self, omega, deflection, pressure):
         """One clamped, valid point: (row of n_fields values, flags int)."""
-        x = (omega - self.o_min) * self.o_inv
-        i = min(int(x), max(self.n_o - 2, 0))
-        fo = x - i
-        y = (pressure - self.p_min) * self.p_inv
-        j = min(int(y), max(self.n_p - 2, 0))
-        fp = y - j
-        n_p = self.n_p
-        i1 = min(i + 1, self.n_o - 1)
-        j1 = min(j + 1, n_p - 1)
-        fo2 = fo * fo
-        fo3 = fo2 * fo
-        h00 = 2.0 * fo3 - 3.0 * fo2 + 1.0
-        h10 = fo3 - 2.0 * fo2 + fo
-        h01 = 3.0 * fo2 - 2.0 * fo3
-        h11 = fo3 - fo2
-        k00, k01, k10, k11 = i * n_p + j, i * n_p + j1, i1 * n_p + j, i1 * n_p + j1
+        (k00, k01, k10, k11), (w00, w01, w10, w11), h_weights, fp = kernels.cell(
+            omega, pressure, self.o_min, self.o_inv, self.n_o, self.p_min, self.p_inv, self.n_p)
         bl, sl = self.bounds_list, self.slopes_list
-        b00, b10, b01, b11 = bl[k00], bl[k10], bl[k01], bl[k11]
-        s00, s10, s01, s11 = sl[k00], sl[k10], sl[k01], sl[k11]
+        b00, b01, b10, b11 = bl[k00], bl[k01], bl[k10], bl[k11]
+        s00, s01, s10, s11 = sl[k00], sl[k01], sl[k10], sl[k11]
+        # The segment search of kernels._lookup_range (kept inline there for speed).
         seg = 0
         lo = origin = self.h_min
         hi = self.h_max
         prev = self.h_min
         for k in range(1, self.segments):
-            bk_lo = h00 * b00[k] + h10 * s00[k] + h01 * b10[k] + h11 * s10[k]
-            bk_hi = h00 * b01[k] + h10 * s01[k] + h01 * b11[k] + h11 * s11[k]
-            raw = bk_lo + fp * (bk_hi - bk_lo)
+            raw = kernels.boundary(h_weights, fp, b00[k], s00[k], b01[k], s01[k], b10[k], s10[k],
+                                   b11[k], s11[k])
             bk = prev if raw < prev else (hi if raw > hi else raw)
             if deflection >= bk:
                 seg, lo, origin = k, bk, raw if raw < bk else bk
@@ -418,6 +398,8 @@ class GridPart:
                 hi = bk
                 break
             prev = bk
+        # r**(1/power) here, as in the vector path; the compiled loops take sqrt for the sqrt
+        # map (libm's pow(r, 0.5) and sqrt(r) differ in the last bit at ~0.1 % of points).
         if self.segment_maps[seg] != 'linear':
             span = hi - origin
             r = (deflection - origin) / span if span > 0.0 else 0.0
@@ -427,22 +409,16 @@ class GridPart:
             r = (deflection - lo) / span if span > 0.0 else 0.0
             t = 0.0 if r < 0.0 else (1.0 if r > 1.0 else r)
         count = self.segment_nodes[seg]
-        steps = count - 1
         offset = self.offsets_list[seg]
         t0s, scales = self.t0_list, self.scale_list
         index, fracs = [], []
         for node in (k00, k01, k10, k11):
-            u = (t - t0s[node][seg]) * scales[node][seg] * steps
-            m = math.floor(u)
-            m = 0 if m < 0 else (count - 2 if m > count - 2 else m)
-            f = u - m
+            m, f, _held = kernels.segment_row(t, t0s[node][seg], scales[node][seg], count)
             base = node * self.rows + offset + m
             index.append(base)
             index.append(base + 1)
-            fracs.append(f if f < 1.0 else 1.0)
+            fracs.append(f)
         f00, f01, f10, f11 = fracs
-        go, gp = 1.0 - fo, 1.0 - fp
-        w00, w01, w10, w11 = go * gp, go * fp, fo * gp, fo * fp
         weights = np.array([w00 * (1.0 - f00), w00 * f00, w01 * (1.0 - f01), w01 * f01,
                             w10 * (1.0 - f10), w10 * f10, w11 * (1.0 - f11), w11 * f11])
         rows = self.flat_values[index]
