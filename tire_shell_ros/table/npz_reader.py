@@ -91,8 +91,7 @@ class NpzReader:
             self.members = {name: self._member(name) for name in self._infos}
         except _ERRORS as exc:
             self.close()
-            raise TableError(f'{self.shown}: truncated or damaged table file '
-                             f'({quote(str(exc))})') from None
+            raise self._damaged(exc) from None
         except BaseException:
             self.close()
             raise
@@ -102,15 +101,13 @@ class NpzReader:
             fd = os.open(self.path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, 'O_CLOEXEC', 0))
         except FileNotFoundError:
             raise TableError(f'{self.shown}: no such table file') from None
-        except (OSError, ValueError) as exc:
-            raise TableError(f'{self.shown}: cannot read table file: '
-                             f'{getattr(exc, "strerror", None) or exc}') from None
+        except (OSError, ValueError) as exc:   # ValueError: a NUL in the path
+            raise self._unreadable(exc) from None
         try:
             info = os.fstat(fd)
         except OSError as exc:
             os.close(fd)
-            raise TableError(f'{self.shown}: cannot read table file: '
-                             f'{exc.strerror or exc}') from None
+            raise self._unreadable(exc) from None
         if not stat.S_ISREG(info.st_mode):   # on the descriptor: fdopen refuses a folder
             os.close(fd)
             raise TableError(f'{self.shown}: not a file')
@@ -125,12 +122,20 @@ class NpzReader:
                                  '.npz archive)')
         except OSError as exc:
             handle.close()
-            raise TableError(f'{self.shown}: cannot read table file: '
-                             f'{exc.strerror or exc}') from None
+            raise self._unreadable(exc) from None
         except BaseException:
             handle.close()
             raise
         return handle
+
+    def _unreadable(self, exc):
+        """Return the error for an ``OSError`` or ``ValueError`` opening or reading the file."""
+        return TableError(f'{self.shown}: cannot read table file: '
+                          f'{getattr(exc, "strerror", None) or exc}')
+
+    def _damaged(self, exc):
+        """Return the error for what ``zipfile`` or numpy raised on the bytes (``_ERRORS``)."""
+        return TableError(f'{self.shown}: truncated or damaged table file ({quote(str(exc))})')
 
     def _check_end_record(self, max_members):
         """Bound the zip directory before ``zipfile`` reads it (it makes an object per entry)."""
@@ -207,8 +212,7 @@ class NpzReader:
                 return np.lib.format.read_array(member, allow_pickle=False,
                                                 max_header_size=_NPY_HEADER_LIMIT)
         except _ERRORS as exc:
-            raise TableError(f'{self.shown}: truncated or damaged table file '
-                             f'({quote(str(exc))})') from None
+            raise self._damaged(exc) from None
 
     def close(self):
         """Close the file."""
