@@ -38,19 +38,16 @@ def _style_map(keys, known=None):
 
 
 def _secondary_axes(ax, data):
-    if data.x_si:
-        unit, factor = data.x_si
+    """Add the SI scale of x (on top) and of y (at the right) where the series give one."""
+    for name, side, si in (('x', 'top', data.x_si), ('y', 'right', data.y_si)):
+        if not si:
+            continue
+        unit, factor = si
         # Bind the factor now: both axes' lambdas would otherwise share the last one.
-        top = ax.secondary_xaxis('top', functions=(lambda v, f=factor: v * f,
-                                                   lambda v, f=factor: v / f))
-        top.set_xlabel(f'[{unit}]', fontsize=8)
-        top.tick_params(labelsize=7)
-    if data.y_si:
-        unit, factor = data.y_si
-        right = ax.secondary_yaxis('right', functions=(lambda v, f=factor: v * f,
-                                                       lambda v, f=factor: v / f))
-        right.set_ylabel(f'[{unit}]', fontsize=8)
-        right.tick_params(labelsize=7)
+        scale = getattr(ax, f'secondary_{name}axis')(
+            side, functions=(lambda v, f=factor: v * f, lambda v, f=factor: v / f))
+        getattr(scale, f'set_{name}label')(f'[{unit}]', fontsize=8)
+        scale.tick_params(labelsize=7)
 
 
 def _mark_critical(ax, data, top_label):
