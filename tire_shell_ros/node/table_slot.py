@@ -52,10 +52,12 @@ def load_table(config: Config) -> TireTable:
         raise TableLoadError(f'cannot load the lookup table for {_source(config)}: '
                              f'{type(exc).__name__}: {shorten(str(exc))}') from None
     # Warm up: the first lookup loads the compiled kernel (~0.3 s). Inside the first
-    # wheel-speed callback it made a 1 kHz stream overflow qos_depth. In load mode the
-    # inverse's kernel too (~7 ms from numba's cache, ~3 s compiled after an install).
+    # wheel-speed callback it made a 1 kHz stream overflow qos_depth. The node's own entry
+    # (lookup_values) too, and in load mode the inverse's kernel (~7 ms from numba's cache,
+    # ~2-3 s compiled after an install).
     pressure = policy.fallback_pressure_Pa(config.inflation_pressure, table.tire)
     table.lookup(1.0, 0.02, pressure)
+    table.lookup_values(1.0, 0.02, pressure)
     if config.vertical_input == 'load':
         table.deflection_for_load(1000.0, 1.0, pressure)
     return table

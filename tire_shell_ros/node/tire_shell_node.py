@@ -113,9 +113,6 @@ class TireShellNode(Node):
             self.tables = TableSlot(config, self._report_table, self.get_logger().info)
         except TableLoadError as exc:
             raise StartupError(str(exc)) from None
-        # The per-input lookup's compiled loop, warmed up as TableSlot warms lookup's: loaded
-        # from numba's cache (compiled once after an install, ~2 s), not in the first input.
-        self.table.lookup_values(1.0, 0.02, self.tables.fallback_pressure_Pa)
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.inputs = {name: inputs.InputSlot() for name in (
