@@ -35,7 +35,7 @@ import numpy as np
 
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.table import kernels
-from tire_shell_ros.table.kernels import jitable, numba, prange
+from tire_shell_ros.table.kernels import jitable, prange
 
 # Batches at least this long go to the thread pool: a point costs ~10 forward evaluations,
 # so the pool pays off far sooner than for ``kernels.PARALLEL_MIN_POINTS``.
@@ -532,14 +532,9 @@ def _solve_one(target, omega, pressure, iterations, roles, consts, hi, hf, data,
                         idata, cf, ci)
 
 
-SOLVE_ONE = None
-SOLVE_LOOP = None
-SOLVE_CHUNKS = None
-if numba is not None:  # pragma: no cover
-    SOLVE_ONE = numba.njit(cache=True, nogil=True, error_model='numpy')(_solve_one)
-    SOLVE_LOOP = numba.njit(cache=True, nogil=True, error_model='numpy')(_solve_loop)
-    SOLVE_CHUNKS = numba.njit(cache=True, nogil=True, error_model='numpy',
-                              parallel=True)(_solve_chunks)
+SOLVE_ONE = kernels.compiled(_solve_one)
+SOLVE_LOOP = kernels.compiled(_solve_loop)
+SOLVE_CHUNKS = kernels.compiled(_solve_chunks, parallel=True)
 
 
 def steps(iterations):

@@ -259,14 +259,22 @@ def _clamp_loop(om, hh, pp, o_min, o_max, h_min, h_max, p_min, p_max, reversed_f
         flags[n] = f
 
 
-KERNEL = None
-PARALLEL_KERNEL = None
-CLAMP_KERNEL = None
-if numba is not None:  # pragma: no cover
-    KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_lookup_loop)
-    PARALLEL_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy',
-                                 parallel=True)(_lookup_chunks)
-    CLAMP_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_clamp_loop)
+def compiled(fn, parallel=False):
+    """
+    Return loop ``fn`` compiled as every loop of the package is, or None without numba.
+
+    Cached on disk (``cache=True``), releasing the GIL while it runs (``nogil``: other threads
+    go on), numpy's error model (a division by zero gives inf or nan, not a check per
+    division); ``parallel`` for a ``prange`` loop on the thread pool (run it under POOL_LOCK).
+    """
+    if numba is None:
+        return None
+    return numba.njit(cache=True, nogil=True, error_model='numpy', parallel=parallel)(fn)
+
+
+KERNEL = compiled(_lookup_loop)
+PARALLEL_KERNEL = compiled(_lookup_chunks, parallel=True)
+CLAMP_KERNEL = compiled(_clamp_loop)
 
 
 def run(part, scaled, omega, deflection, pressure, out, out_flags, kernel=None):
@@ -294,6 +302,6 @@ def available():
     return KERNEL is not None
 
 
-__all__ = ['available', 'boundary', 'cell', 'CHUNK_POINTS', 'CLAMP_KERNEL', 'corner_rows',
-           'hermite', 'jitable', 'KERNEL', 'PARALLEL_KERNEL',
+__all__ = ['available', 'boundary', 'cell', 'CHUNK_POINTS', 'CLAMP_KERNEL', 'compiled',
+           'corner_rows', 'hermite', 'jitable', 'KERNEL', 'PARALLEL_KERNEL',
            'PARALLEL_MIN_POINTS', 'POOL_LOCK', 'run', 'segment_row', 'threads']
