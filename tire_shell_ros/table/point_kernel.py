@@ -26,7 +26,7 @@ import numpy as np
 
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.table import kernels
-from tire_shell_ros.table.kernels import jitable, numba
+from tire_shell_ros.table.kernels import jitable
 
 _INVALID = int(Flag.INPUT_INVALID)
 # The packed floats of a part (``_pack``): these axes (the clamp limits last, as
@@ -195,13 +195,9 @@ def _sided_loop(omega, deflection, pressure, data, idata, values0, cells0, value
     return flags | cell
 
 
-POINT_KERNEL = None
-VALUES_KERNEL = None
-SIDED_KERNEL = None
-if numba is not None:  # pragma: no cover
-    POINT_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_point_loop)
-    VALUES_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_values_loop)
-    SIDED_KERNEL = numba.njit(cache=True, nogil=True, error_model='numpy')(_sided_loop)
+POINT_KERNEL = kernels.compiled(_point_loop)
+VALUES_KERNEL = kernels.compiled(_values_loop)
+SIDED_KERNEL = kernels.compiled(_sided_loop)
 
 # Each part's packed arguments, made on its first point; they go with the part.
 _ARGUMENTS = weakref.WeakKeyDictionary()
