@@ -13,6 +13,8 @@
 
   <!-- python3-*-pip keys are pip-only packages; requirements.txt pins every version. -->
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -22,7 +24,9 @@
   <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
@@ -32,6 +36,7 @@
   <exec_depend>std_msgs</exec_depend>
 
   <test_depend>python3-colcon-common-extensions</test_depend>
+  <test_depend>python3-duckdb-pip</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
