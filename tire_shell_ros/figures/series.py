@@ -276,11 +276,12 @@ def _wave_figure(key, tires, points):
                 x=theta.copy(), y=z * tire.structural_radius_m / INCH_m,
                 color_key=f'{v_mph:g} mph', panel=panel,
                 past_critical=np.full(theta.shape, past)))
-            # The level the free shell tends to far from the patch: inflation plus centrifugal
-            # growth (Eq. 30). It dominates the plot's scale, so it is drawn for reference.
-            z_p = float(free_wave.particular_solution(sol.WA, sol.KA, sol.PA))
+            # The level the free shell tends to far from the patch, on the patch's datum (the
+            # inflated shell): its centrifugal growth (Eq. 30 less Eq. 20's inflation).
+            z_p = float(free_wave.inflated_particular_solution(sol.WA, sol.KA, sol.PA))
             series.append(Series(
-                name=f'{tire.name} {v_mph:g} mph z_p', label=f'{v_mph:g} mph, z_p·a (Eq. 30)',
+                name=f'{tire.name} {v_mph:g} mph z_p',
+                label=f'{v_mph:g} mph, free level z_p·a (Eq. 30, inflated datum)',
                 x=np.array([-np.pi, np.pi]), y=np.full(2, z_p * tire.structural_radius_m / INCH_m),
                 color_key=f'{v_mph:g} mph', dash_key='z_p', panel=panel, reference=True,
                 past_critical=np.full(2, past)))

@@ -143,15 +143,35 @@ def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
 
 
 def particular_solution(WA, KA, PA):
-    """z_p = (PA + WA)/(1 + KA - WA), Eq. 30; NaN where 1 + KA - WA <= 0."""
+    """z_p = (PA + WA)/(1 + KA - WA), Eq. 30, from the undeformed shell; NaN if 1 + KA <= WA."""
     den = 1.0 + KA - WA
     with np.errstate(divide='ignore', invalid='ignore'):
         return np.where(den > 0.0, (PA + WA) / den, np.nan)
 
 
+def inflated_particular_solution(WA, KA, PA):
+    """
+    Return the free shell's level from the inflated shell, z_p - PA/(1 + KA) (Eqs. 20-22, 30).
+
+    Eq. 24's z̄ is measured from the inflated shell (Eq. 21 subtracts Eq. 20's inflation
+    deflection PA/(1 + KA)); Eq. 30's z_p from the undeformed one. The constant solution of
+    Eq. 22 itself with Pθ = 0 is (1 + KA - WA)·z̄ = WA·(1 + PA/(1 + KA)), which is that
+    difference: (PA + WA)/(1 + KA - WA) - PA/(1 + KA). Eq. 46 as printed subtracts z_p from z̄,
+    mixing the two datums. This level vanishes at rest, so the static free shell relaxes to the
+    inflated radius and the static edge shear Q is small, as section V says static tests show
+    (docs/model.md). NaN where 1 + KA - WA <= 0.
+    """
+    den = 1.0 + KA - WA
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return np.where(den > 0.0, WA * (1.0 + PA / (1.0 + KA)) / den, np.nan)
+
+
 def edge_constants(edge, cos_theta0, d, b, z_p):
     """
     Constants of Eq. 46 for one side: (C, D) forward (46a-b) or (-A', B') aft (46c-d).
+
+    ``z_p`` is the free shell's level on z̄'s datum: ``inflated_particular_solution``, not the
+    printed Eq. 46's (PA + WA)/(1 + KA - WA), which mixes two datums.
 
     The free solution e^{-d·s}(S·sin b·s + K·cos b·s) (s measured outward from the edge) matches
     the patch's deflection (Eq. 24) and outward slope (Eq. 25) at the edge, Eq. 45. Returns
@@ -165,7 +185,7 @@ def edge_constants(edge, cos_theta0, d, b, z_p):
 
 
 def free_shape(s, d, b, S, K, z_p):
-    """Return the free deflection z at s >= 0 [rad] outward from an edge, Eqs. 41b/44 + z_p."""
+    """Free deflection z at s >= 0 [rad] outward from an edge, Eqs. 41b/44 + z_p (z̄'s datum)."""
     return np.exp(-d * s) * (S * np.sin(b * s) + K * np.cos(b * s)) + z_p
 
 

@@ -64,7 +64,8 @@ def radial_deflection(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss=
     Dimensionless radial deflection z(θ) all around the patch, for drawing standing waves.
 
     Inside the patch the shell lies on the plane (z̄, Eq. 24); forward of θ_F it is Eq. 41b and
-    aft of -θ_A Eq. 44, each plus z_p (Eq. 30), with the constants of Eq. 46. Multiply by a for
+    aft of -θ_A Eq. 44, each plus the free level z_p on z̄'s datum (the inflated shell,
+    ``free_wave.inflated_particular_solution``), with the constants of Eq. 46. Multiply by a for
     metres. Beyond |θ| = π the shape has no meaning (indefinite-diameter approximation).
     """
     theta = np.asarray(theta, dtype=float)
@@ -72,7 +73,7 @@ def radial_deflection(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss=
     cos0, WA, KA, PA, _offset, _coeff = _point_terms(
         tire, omega_rad_s, deflection_m, pressure_Pa, loss)
     fwd, aft = float(sol.theta_fwd), float(sol.theta_aft)
-    z_p = float(free_wave.particular_solution(WA, KA, PA))
+    z_p = float(free_wave.inflated_particular_solution(WA, KA, PA))
     d_f, d_a = float(sol.decay_d), float(sol.decay_d_aft)
     b_f, b_a = float(sol.wavenumber_fwd), float(sol.wavenumber_aft)
     S_f, K_f = free_wave.edge_constants(fwd, cos0, d_f, b_f, z_p)

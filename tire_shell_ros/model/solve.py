@@ -260,8 +260,8 @@ def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
     flags |= np.where(weak, int(Flag.WEAK_WAVE_DECAY), 0)
     flags |= np.where(1.0 + KA - WA <= 0.0, int(Flag.SHELL_UNSTABLE), 0)
 
-    # Shear mismatch at the edges, Eqs. 46, 49-52.
-    z_p = free_wave.particular_solution(WA, KA, PA)
+    # Shear mismatch at the edges, Eqs. 46, 49-52, the free shell on the patch's datum.
+    z_p = free_wave.inflated_particular_solution(WA, KA, PA)
     shear_f = _edge_shear(tire, fwd, cos0, d_f, b_f, z_p)
     shear_a = _edge_shear(tire, aft, cos0, d_a, b_a, z_p)
     shear_f = np.where(no_contact, 0.0, shear_f)
