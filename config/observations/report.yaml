@@ -27,7 +27,7 @@ tires:
   bias: bias_ply_7.50x14
   belted: belted_7.50x14
 free:
-  - {key: shell.youngs_modulus_Pa, tires: [bias, belted], bounds: [6.894757e6, 3.4473786e7]}
+  - {key: shell.youngs_modulus_Pa, tires: [bias, belted], bounds: [6894757.0, 34473786.0]}
   - {key: loss.structural_g, tires: [bias, belted], bounds: [0.0, 2.0]}
 observations:
   # --- section VI, viscous loss (c̄ = 0.13, Eq. 55) ---------------------------------------
