@@ -22,6 +22,8 @@ PACKAGE = 'tire_shell_ros'
 #              tire_file, ...): helpers for every layer above the model; they import the model
 #              and each other, and the model imports none of them ("no files").
 #   table      grid, file format, interpolation.
+#   fit        tire-file constants fitted to observations: the model and tire files, below
+#              figures (the claims table builds on it).
 #   figures    the report's figures from the model (series, render): beside the table, and
 #              below bag, since they read no bag.
 #   bag        MCAP bags, no DDS.
@@ -31,8 +33,8 @@ PACKAGE = 'tire_shell_ros'
 #   sim        the MuJoCo vehicle simulator: above the node and the recorder, which it starts
 #              as child processes and whose topics it speaks.
 #   cli        argument parsing only; imports anything below it.
-LAYERS = ('model', 'top-level', 'table', 'figures', 'bag', 'plots', 'node', 'ros', 'sim',
-          'cli')
+LAYERS = ('model', 'top-level', 'table', 'fit', 'figures', 'bag', 'plots', 'node', 'ros',
+          'sim', 'cli')
 TOP_LEVEL = 'top-level'
 
 # No module over this many lines (issue 12), unless it is one cohesive class: name it here
