@@ -5,6 +5,7 @@ import time
 
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.model import LOSS_LAWS
+from tire_shell_ros.progress import Progress
 from tire_shell_ros.quoting import quote_path
 from tire_shell_ros.table import build_table, GridSpec, save_table, TableError
 from tire_shell_ros.tire_file import load_tire, TireFileError
@@ -19,6 +20,8 @@ def add_arguments(parser):
     parser.add_argument('--loss', choices=LOSS_LAWS, default='viscous', help='loss law')
     parser.add_argument('--out', required=True, metavar='FILE', help='table file to write (.npz)')
     parser.add_argument('--force', action='store_true', help='overwrite an existing FILE')
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress (bar or step lines); the result lines still print')
     grid = parser.add_argument_group('grid (defaults: the default table)')
     grid.add_argument('--speed-max', type=float, default=_DEFAULT.speed_max_mps, metavar='M_S',
                       help='highest forward speed [m/s] (default %(default).4g = 200 km/h)')
@@ -55,9 +58,10 @@ def run(args):
                     n_contact=args.n_contact)
     start = time.perf_counter()
     try:
-        table = build_table(tire, args.loss, spec,
-                            progress=lambda msg: print(f'build-table: {msg}', flush=True))
-        save_table(table, out, overwrite=args.force)
+        # A bar on a terminal, the step lines elsewhere, nothing with --quiet (progress.py).
+        with Progress('build-table', quiet=args.quiet) as bar:
+            table = build_table(tire, args.loss, spec, progress=bar.note)
+            save_table(table, out, overwrite=args.force)
     except TableError as exc:
         raise CliError(str(exc))
     elapsed = time.perf_counter() - start
