@@ -281,14 +281,17 @@ def _install(tmp, path, overwrite):
     os.unlink(tmp)
 
 
-def check_target(table_path, fmt, overwrite=False):
+def check_target(table_path, fmt, overwrite=False, bag_path=None):
     """
-    Refuse a bad format, or an existing table without ``overwrite``, before any work.
+    Refuse a bad format, a table inside the bag, or an existing table, before any work.
 
     Raises
     ------
     ValueError
         If ``fmt`` is not one of ``TABLE_FORMATS``.
+    BagError
+        If ``table_path`` is the bag's file or lies in the bag's folder (``bag_path``), even
+        with ``overwrite``: a table never replaces or joins the bag it is read from.
     TableExistsError
         If something is at ``table_path`` and ``overwrite`` is false.
 
@@ -296,6 +299,13 @@ def check_target(table_path, fmt, overwrite=False):
     if fmt not in TABLE_FORMATS:
         raise ValueError(f'table format {quote(fmt)} is not one of {", ".join(TABLE_FORMATS)}')
     path = pathlib.Path(table_path)
+    if bag_path is not None:
+        bag = os.path.realpath(bag_path)
+        target = os.path.realpath(path)
+        if target == bag or (os.path.isdir(bag)
+                             and target.startswith(bag.rstrip(os.sep) + os.sep)):
+            raise BagError(f'{quote_path(path)}: is the bag {quote_path(bag_path)} or inside '
+                           'it; write the table elsewhere')
     if not overwrite and os.path.lexists(path):
         raise TableExistsError(f'{quote_path(path)} exists; use overwrite to replace it')
 
@@ -367,7 +377,7 @@ def write_table(bag_path, table_path, fmt, *, overwrite=False):
         or the table cannot be written (``BagWriteError``); the message names the file.
 
     """
-    check_target(table_path, fmt, overwrite)
+    check_target(table_path, fmt, overwrite, bag_path)
     columns = read_columns(bag_path)
     write_columns(columns, table_path, fmt, overwrite=overwrite)
     return len(columns['stamp_ns'])
