@@ -1,4 +1,11 @@
-"""``tire-shell calibrate``: a tire YAML fitted to a user's measurements (section IV)."""
+"""
+``tire-shell calibrate``: a tire YAML fitted to a user's measurements (section IV).
+
+The one-measurement closed form of the report: KA from one static patch length (Eq. 23 at the
+measured edge, section IV), and the loss coefficient from one drag. ``tire-shell fit``
+generalizes it: any tire-file constants, any number of observations of any quantity, several
+tires at once, by weighted least squares with standard errors (docs/fit.md).
+"""
 
 import math
 import pathlib
@@ -11,6 +18,10 @@ from tire_shell_ros.tire_file import load_tire, save_tire, TireFileError
 
 def add_arguments(parser):
     """Add the verb's options."""
+    parser.description = (
+        "KA from one static patch length and the loss coefficient from one drag: the "
+        "report's one-measurement closed form (section IV). `tire-shell fit` generalizes it "
+        "to any constants, many observations and several tires (weighted least squares).")
     parser.add_argument('--tire', default='bias_ply_7.50x14', metavar='NAME|PATH',
                         help='tire whose shell constants are kept (default bias_ply_7.50x14)')
     parser.add_argument('--deflection', type=float, required=True, metavar='M',

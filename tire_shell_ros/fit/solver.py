@@ -40,6 +40,10 @@ CORRELATION_WARNING = 0.95
 RESIDUAL_WARNING_SIGMAS = 3.0
 # Singular values of J below this fraction of the largest are clipped (see the docstring).
 SINGULAR_CLIP = 1.0e-12
+# Below this fraction of the largest, a singular value is finite-difference noise (round-off
+# ~1e-13 over DIFF_STEP): the observations do not determine that direction. (E and h from
+# static pressures alone give 4e-11.)
+RANK_RTOL = 1.0e-7
 # Relative finite-difference step of the Jacobian: the quantities are smooth to ~1e-11 (edges
 # to 1e-13 rad, refined speeds to 1e-12 m/s), so 1e-6 keeps round-off below 1e-5 of a column.
 DIFF_STEP = 1.0e-6
@@ -178,7 +182,8 @@ def covariance(jacobian_u, s):
     """
     Return cov(x) = S·(JᵀJ)⁻¹·S and the rank J has, from the SVD of J (in scaled variables).
 
-    Singular values below ``SINGULAR_CLIP`` of the largest are clipped to it.
+    Singular values below ``SINGULAR_CLIP`` of the largest are clipped to it; those below
+    ``RANK_RTOL`` of it do not count in the rank.
     """
     n = len(s)
     if jacobian_u.size == 0 or not np.all(np.isfinite(jacobian_u)):
@@ -190,7 +195,7 @@ def covariance(jacobian_u, s):
     if not top > 0.0:
         return np.full((n, n), np.inf), 0
     floor = SINGULAR_CLIP * top
-    rank = int(np.sum(full > floor))
+    rank = int(np.sum(full > RANK_RTOL * top))
     clipped = np.maximum(full, floor)
     cov_u = (vt.T / clipped**2) @ vt
     return cov_u * np.outer(s, s), rank
