@@ -13,14 +13,13 @@ layer above this module), recorded, summarized and plotted (speed, drag and load
 5. stop everything with SIGINT (bags are finished on the way out);
 6. compare with ``tire-shell process`` of the same bag, print a summary, write a plot.
 
-Every child gets loopback-only DDS and the caller's ROS_DOMAIN_ID.
+Every child gets loopback-only DDS and the caller's ROS_DOMAIN_ID, and so does the demo's own
+probe of the graph (``ros.children``).
 """
 
 import datetime
 import json
-import os
 import pathlib
-import signal
 import subprocess
 import time
 
@@ -36,6 +35,7 @@ from tire_shell_ros.bag.tire_messages import decode_multiarray
 from tire_shell_ros.outputs import STATE_FIELDS
 from tire_shell_ros.plots.bag_series import read_bag_series
 from tire_shell_ros.plots.render_bag import render_bag
+from tire_shell_ros.ros.children import Child, child_env, use_local_graph
 from tire_shell_ros.table import default_table
 
 INPUTS = ('wheel_speed', 'deflection')
@@ -52,43 +52,6 @@ def script(name):
         return paths.console_script(name)
     except FileNotFoundError as exc:
         raise DemoError(str(exc)) from None
-
-
-def child_env():
-    """Return the children's environment: loopback DDS, our domain, unbuffered output."""
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('ROS_DOMAIN_ID', '42')
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
-
-
-class Child:
-    """A child process whose output goes to a log file."""
-
-    def __init__(self, name, command, log_dir):
-        self.name = name
-        self.log_path = pathlib.Path(log_dir) / f'{name}.log'
-        self._log = open(self.log_path, 'wb')
-        self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
-                                        env=child_env())
-
-    def stop(self, timeout=20.0):
-        """SIGINT, then SIGKILL after ``timeout``; return the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(5)
-        self._log.close()
-        return self.process.returncode
-
-    def tail(self, lines=8):
-        """Return the last lines of the log."""
-        text = self.log_path.read_text(errors='replace').splitlines()
-        return '\n'.join(text[-lines:])
 
 
 def _wait_for_graph(topics, timeout_s, want_subscribers=False):
@@ -187,6 +150,7 @@ def run_demo(out_dir, *, tire='bias_ply_7.50x14', loss_law='viscous', rate=2.0,
         Progress output, one line at a time.
 
     """
+    use_local_graph()
     bag = pathlib.Path(bag or paths.share_dir() / 'bags' / 'sample_drive')
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
     run_dir = pathlib.Path(out_dir) / f'run_{stamp}'

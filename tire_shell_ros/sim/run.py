@@ -35,9 +35,9 @@ import rclpy
 
 from tire_shell_ros import output_policy, paths
 from tire_shell_ros.node.runner import run
+from tire_shell_ros.ros.children import Child, use_local_graph
 from tire_shell_ros.sim import scenarios
 from tire_shell_ros.sim.children import (
-    Child,
     recorder_command,
     wheel_commands,
     write_wheel_params,
@@ -571,8 +571,8 @@ def run_process(options, *, label, report=None, say=print, make_node=None, args=
 
     """
     # The graph the simulator makes is this machine's: the wheels and the recorder it starts
-    # get loopback-only discovery (children.child_env), and so does it, unless told otherwise.
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # get loopback-only discovery, and so does it, unless told otherwise.
+    use_local_graph()
 
     def main(stop):
         node = make_node() if make_node is not None else None
