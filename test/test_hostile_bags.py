@@ -32,7 +32,7 @@ from tire_shell_ros.bag.cdr import decode_float64, decode_joint_velocity, encode
 from tire_shell_ros.bag.errors import BagLimitError, BagPathError
 from tire_shell_ros.bag.process import process_bag
 from tire_shell_ros.bag.repair import repair_bag
-from tire_shell_ros.cli.bag_info import byte_count, DEFAULT_MAX_CHUNK
+from tire_shell_ros.chunk_limit_option import byte_count, DEFAULT_MAX_CHUNK
 from tire_shell_ros.cli.main import main as tire_shell
 from tire_shell_ros.table import build_table, GridSpec
 from tire_shell_ros.tire_file import load_tire
@@ -717,3 +717,19 @@ def test_malformed_joint_states_are_marked_not_raised():
     assert velocity[0] == velocity[5] == 3.0 and found[[0, 5]].all()
     with pytest.raises(BagError, match='message 1 is not a sensor_msgs/JointState'):
         decode_joint_velocity(datas, 'fl_wheel_joint')
+
+
+def test_play_takes_the_chunk_limit_too(bombs, good_bag, venv_bin, ros_env):
+    """
+    tire_shell_play reads chunks within the same limit: a bomb is one line, no traceback.
+
+    It stops at the chunk after publishing what came before it: exit 1, a failure while
+    playing (2 is for what is refused before anything is published).
+    """
+    # A bomb under the default limit, a good bag's 1 MiB chunks under a limit of 1 KiB.
+    for bag, limit in ((bombs['declares_huge_zstd'], []),
+                       (good_bag, ['--max-chunk-bytes', '1K'])):
+        done = subprocess.run([str(venv_bin / 'tire_shell_play'), str(bag), *limit],
+                              capture_output=True, text=True, env=ros_env, timeout=120)
+        assert done.returncode == 1 and 'Traceback' not in done.stderr, done.stderr
+        assert 'chunk at byte' in done.stderr, done.stderr

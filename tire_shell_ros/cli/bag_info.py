@@ -1,34 +1,9 @@
 """``tire-shell info BAG``: topics, types, counts, duration, start/end, size, compression."""
 
-import argparse
 import json
-import re
 
+from tire_shell_ros.chunk_limit_option import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
-
-# The bag layer's default (bag/limits.py MAX_CHUNK_BYTES), repeated so that parsing the
-# command line imports no bag code.
-DEFAULT_MAX_CHUNK = '256M'
-_UNITS = {'': 1, 'k': 1024, 'm': 1024 ** 2, 'g': 1024 ** 3}
-
-
-def byte_count(text):
-    """Parse ``N``, ``NK``, ``NM`` or ``NG`` (binary: K = 1024 bytes) into bytes, > 0."""
-    match = re.fullmatch(r'(\d{1,15})([kmg]?)(i?b)?', text.strip().lower())
-    if not match or int(match.group(1)) == 0:
-        raise argparse.ArgumentTypeError(
-            f'{text!r:.40} is not a size in bytes > 0 (e.g. 268435456, 256M, 1G)')
-    return int(match.group(1)) * _UNITS[match.group(2)]
-
-
-def add_max_chunk_argument(parser):
-    """Add ``--max-chunk-bytes``, the bag reader's chunk size limit, to a verb reading bags."""
-    parser.add_argument(
-        '--max-chunk-bytes', type=byte_count, default=byte_count(DEFAULT_MAX_CHUNK),
-        metavar='SIZE',
-        help='refuse a chunk declaring more uncompressed bytes than this (a decompression '
-             f'bomb); raise it only for a trusted bag (default {DEFAULT_MAX_CHUNK}, '
-             'K/M/G = 1024^1..3 bytes)')
 
 
 def add_arguments(parser):

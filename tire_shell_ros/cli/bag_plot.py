@@ -3,7 +3,7 @@
 import os
 import pathlib
 
-from tire_shell_ros.cli.bag_info import add_max_chunk_argument
+from tire_shell_ros.chunk_limit_option import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
 
 

@@ -21,6 +21,7 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tire_shell_ros.bag import BagError, BagReader
+from tire_shell_ros.chunk_limit_option import add_max_chunk_argument
 from tire_shell_ros.node.runner import run, split_ros_args, StartupError
 from tire_shell_ros.ros.message_types import message_class, MessageTypeError
 
@@ -55,6 +56,7 @@ def build_parser():
                         help='with --wait-for-subscribers: wait for N matched subscribers on '
                              'every topic (e.g. a node and a recorder: 2; default 1)')
     parser.add_argument('--qos-depth', type=int, default=1000, help='publisher queue depth')
+    add_max_chunk_argument(parser)
     return parser
 
 
@@ -240,7 +242,7 @@ def main(argv=None):
         return 2
     try:
         remaps = parse_remaps(args.remap)
-        reader = BagReader(args.bag)
+        reader = BagReader(args.bag, max_chunk_bytes=args.max_chunk_bytes)
     except (ValueError, BagError) as exc:
         print(f'{PROGRAM}: error: {exc}', file=sys.stderr)
         return 2
