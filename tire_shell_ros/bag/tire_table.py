@@ -137,7 +137,7 @@ def _flags(values, where):
     ok = np.isfinite(values) & (values >= 0) & (values < _FLAGS_LIMIT)
     ok[ok] = values[ok] == np.floor(values[ok])
     if not ok.all():
-        bad = values[~ok][0]
+        bad = float(values[~ok][0])
         raise BagFormatError(f'{where}: flags {bad!r} is not a flag mask (a whole number '
                              '>= 0)')
     return values.astype(np.int64)
