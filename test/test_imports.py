@@ -26,15 +26,18 @@ PACKAGE = 'tire_shell_ros'
 #              figures (the claims table builds on it).
 #   figures    the report's figures from the model (series, render): beside the table, and
 #              below bag, since they read no bag.
+#   claims     the report's claims against the model (docs/claims.md): the fit's quantities
+#              and the figures' sweeps, nothing of bags or ROS.
 #   bag        MCAP bags, no DDS.
 #   plots      plots of a recorded bag: they read bags (bag.reader), nothing of ROS.
+#   fleet      many bags through process on Dask (bag.process, bag.tire_table), no ROS.
 #   node       the rclpy node and its runner.
 #   ros        rclpy tools built on the node and bags: record, play, monitor, demo.
 #   sim        the MuJoCo vehicle simulator: above the node and the recorder, which it starts
 #              as child processes and whose topics it speaks.
 #   cli        argument parsing only; imports anything below it.
-LAYERS = ('model', 'top-level', 'table', 'fit', 'figures', 'bag', 'plots', 'node', 'ros',
-          'sim', 'cli')
+LAYERS = ('model', 'top-level', 'table', 'fit', 'figures', 'claims', 'bag', 'plots', 'fleet',
+          'node', 'ros', 'sim', 'cli')
 TOP_LEVEL = 'top-level'
 
 # No module over this many lines (issue 12), unless it is one cohesive class: name it here

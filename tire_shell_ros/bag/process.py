@@ -375,7 +375,8 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
     Returns
     -------
     dict
-        Summary: wheels, messages read and written, seconds, skipped inputs.
+        Summary: wheels, messages read and written, seconds, skipped inputs, and
+        ``flagged``: the outputs with a flag set (``tire_state.flags`` != 0).
 
     Raises
     ------
@@ -409,7 +410,7 @@ def process_bag(in_path, out_path, table, options=None, *, wheels=None, overwrit
     say(f'read {count_in} input messages of {len(namespaces)} wheel(s) '
         f'in {time.perf_counter() - started:.2f} s')
     summary = {'wheels': namespaces, 'messages_in': count_in, 'messages_out': 0,
-               'skipped': {}}
+               'skipped': {}, 'flagged': 0}
     with folder.staged_bag(out_path, overwrite=overwrite) as staging:
         _write_bag(staging, in_path, table, options, bag, summary, say)
     summary['seconds'] = time.perf_counter() - started
@@ -478,6 +479,7 @@ def _write_bag(bag_dir, in_path, table, options, bag, summary, say):
                 writer.write_batch(topic, stamps, datas)
                 summary['messages_out'] += len(datas)
             summary['skipped'][ns] = out['skipped']
+            summary['flagged'] += int(np.count_nonzero(fields['flags']))
             if options.diagnostics:
                 diagnostics.append(diagnostics_messages(ns, out, table.tire.name))
             say(f'{ns or "/"}: {len(stamps)} outputs, skipped {out["skipped"]}')
