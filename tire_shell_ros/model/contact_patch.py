@@ -10,14 +10,18 @@ the even part of Eq. 22 is the same on both sides and the loss term changes sign
 
 import numpy as np
 
-VISCOUS = 'viscous'
-STRUCTURAL = 'structural'
-LOSS_LAWS = (VISCOUS, STRUCTURAL)
+from tire_shell_ros.model import loss_laws
+from tire_shell_ros.model.loss_laws import COMBINED, STRUCTURAL, VISCOUS
+
+# The shipped laws' names (a plug-in's come from ``model.loss_registry``).
+LOSS_LAWS = (VISCOUS, STRUCTURAL, COMBINED)
 # The structural law's two smooth branches, |z̄| taken as -z̄ (inside |θ| < θ0, where z̄ < 0)
 # or as +z̄ (outside) at every θ: the lookup table tabulates each edge on each branch.
 STRUCTURAL_INNER = 'structural_inner'
 STRUCTURAL_OUTER = 'structural_outer'
 STRUCTURAL_BRANCHES = (STRUCTURAL_INNER, STRUCTURAL_OUTER)
+# Shipped laws by name, without a tire: their patch terms need only the coefficients.
+_BY_NAME = {}
 
 # Edges are searched on u in (0, U_MAX]; sec(u) and its derivatives blow up at π/2.
 U_MAX = 1.45
@@ -59,6 +63,26 @@ def static_offset(WA, KA, PA):
     return WA * (1.0 + PA / (1.0 + KA))
 
 
+def patch_law(loss):
+    """Return the ``LossLaw`` a patch function was given: itself, or a shipped law's name."""
+    if isinstance(loss, loss_laws.LossLaw):
+        return loss
+    law = _BY_NAME.get(loss)
+    if law is None:
+        name, _, branch = str(loss).partition('_')
+        if name not in loss_laws.SHIPPED or (branch and branch not in loss_laws.BRANCHES):
+            raise loss_laws.LossLawError(f'loss must be a LossLaw or one of {LOSS_LAWS}, '
+                                         f'not {loss!r}')
+        law = loss_laws.SHIPPED[name](None, branch=branch or None)
+        _BY_NAME[loss] = law
+    return law
+
+
+def _coefficients(loss_coeff):
+    """Return a law's per-point coefficients as a tuple (one array: the one coefficient)."""
+    return tuple(loss_coeff) if isinstance(loss_coeff, tuple) else (loss_coeff,)
+
+
 def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivative=False):
     """
     Pθ on one side of the patch, Eq. 22 solved for the right-hand side with Eq. 24 imposed.
@@ -71,10 +95,12 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
         +1 forward, -1 aft.
     cos_theta0, WA, KA, offset : array_like
         cos θ0, WA, KA and ``static_offset(WA, KA, PA)``.
-    loss_coeff : array_like
-        Viscous: CWA (Eq. 18). Structural: g·KA for Ω > 0 and 0 at rest (Eq. 63).
-    loss : str
-        ``'viscous'`` or ``'structural'`` (or one of ``STRUCTURAL_BRANCHES``).
+    loss_coeff : tuple of array_like, or array_like
+        The loss law's ``coefficients`` (viscous: CWA, Eq. 18; structural: g·KA for Ω > 0 and
+        0 at rest, Eq. 63); one array for a one-coefficient law.
+    loss : LossLaw or str
+        The loss law (``model.loss_laws``), or a shipped law's name (``'viscous'``,
+        ``'structural'``, one of ``STRUCTURAL_BRANCHES``).
     derivative : bool
         Also return dPθ/du.
 
@@ -84,6 +110,8 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
         Pθ (dimensionless; times E·h·α²/a it is a pressure), and dPθ/du when asked.
 
     """
+    law = patch_law(loss)
+    coeffs = _coefficients(loss_coeff)
     if derivative:
         z0, z1, z2, z3, z4, z5 = plane_shape(u, cos_theta0)
     else:
@@ -96,20 +124,12 @@ def side_pressure(u, side, cos_theta0, WA, KA, offset, loss_coeff, loss, derivat
         z4 = r * ((24.0 * sec2 - 20.0) * sec2 + 1.0)
     # Eq. 22 solved for Pθ, with CWA·z̄' replaced by the loss law's term.
     even = offset - (z4 + (2.0 + WA) * z2 + (1.0 + KA - WA) * z0)
-    if loss == VISCOUS:
-        if not derivative:
-            z1 = r * np.tan(u)
-        odd = loss_coeff * z1                    # +CWA·z̄'(θ): z̄' is odd, so side·z̄'(u)
-    else:
-        # Eq. 63-64: the loss pressure is g·KA·|z̄| against the motion; sign(z̄') = side.
-        sign = np.sign(z0) if loss == STRUCTURAL else (-1.0 if loss == STRUCTURAL_INNER else 1.0)
-        odd = loss_coeff * (sign * z0)
-    value = even + side * odd
     if not derivative:
-        return value
-    d_odd = loss_coeff * z2 if loss == VISCOUS else loss_coeff * sign * z1
+        z1 = r * np.tan(u) if law.needs_slope else None
+        return even + law.patch_term(coeffs, z0, z1, side)
+    term, d_term = law.patch_term(coeffs, z0, z1, side, z2)
     d_even = -(z5 + (2.0 + WA) * z3 + (1.0 + KA - WA) * z1)
-    return value, d_even + side * d_odd
+    return even + term, d_even + d_term
 
 
 def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
@@ -128,11 +148,13 @@ def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
         False where the scan found no sign change.
 
     """
-    shape = np.broadcast(cos_theta0, WA, KA, offset, loss_coeff).shape
+    law = patch_law(loss)
+    coeffs = _coefficients(loss_coeff)
+    shape = np.broadcast(cos_theta0, WA, KA, offset, *coeffs).shape
     args = [np.broadcast_to(np.asarray(a, dtype=float), shape).ravel()
-            for a in (cos_theta0, WA, KA, offset, loss_coeff)]
+            for a in (cos_theta0, WA, KA, offset, *coeffs)]
     n = args[0].size
-    start = side_pressure(np.zeros(n), side, *args[:4], args[4], loss)
+    start = side_pressure(np.zeros(n), side, *args[:4], tuple(args[4:]), law)
     lo = np.zeros(n)
     hi = np.full(n, np.nan)
     open_ = start > 0.0
@@ -143,7 +165,7 @@ def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
         if idx.size == 0:
             break
         value = side_pressure(np.full(idx.size, u_k), side,
-                              *(a[idx] for a in args[:4]), args[4][idx], loss)
+                              *(a[idx] for a in args[:4]), tuple(a[idx] for a in args[4:]), law)
         crossed = value <= 0.0
         hit = idx[crossed]
         lo[hit] = prev
@@ -155,7 +177,7 @@ def find_edges(cos_theta0, WA, KA, offset, loss_coeff, loss, side):
     work = np.nonzero(np.isfinite(hi))[0]
     if work.size:
         edge[work] = _newton_in_bracket(lo[work], hi[work], side,
-                                        [a[work] for a in args], loss)
+                                        [a[work] for a in args], law)
     return edge.reshape(shape), found.reshape(shape)
 
 
@@ -165,7 +187,8 @@ def _newton_in_bracket(lo, hi, side, args, loss, tol=1e-13, max_iter=80):
     active = np.arange(u.size)
     for _ in range(max_iter):
         a = [x[active] for x in args]
-        value, slope = side_pressure(u[active], side, *a[:4], a[4], loss, derivative=True)
+        value, slope = side_pressure(u[active], side, *a[:4], tuple(a[4:]), loss,
+                                     derivative=True)
         lo_a, hi_a = lo[active], hi[active]
         positive = value > 0.0
         lo_a = np.where(positive, u[active], lo_a)
@@ -194,15 +217,16 @@ def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, 
     sides apart also handles the structural law, whose loss term jumps at θ = 0. The sign
     change is found by the Illinois method on the analytic derivative.
     """
-    args = (cos_theta0, WA, KA, offset, loss_coeff)
+    loss = patch_law(loss)
+    args = (cos_theta0, WA, KA, offset, *_coefficients(loss_coeff))
     edge = np.where(np.isfinite(edge), edge, 0.0)
     shape = np.broadcast(edge, *args).shape
     flat = [np.broadcast_to(np.asarray(a, dtype=float), shape).ravel() for a in (edge,) + args]
     edge, args = flat[0], flat[1:]
     tiny = np.full(edge.size, 1e-9)
-    value0 = side_pressure(np.zeros(edge.size), side, *args[:4], args[4], loss)
-    _v, slope0 = side_pressure(tiny, side, *args[:4], args[4], loss, derivative=True)
-    _v, slope1 = side_pressure(edge, side, *args[:4], args[4], loss, derivative=True)
+    value0 = side_pressure(np.zeros(edge.size), side, *args[:4], tuple(args[4:]), loss)
+    _v, slope0 = side_pressure(tiny, side, *args[:4], tuple(args[4:]), loss, derivative=True)
+    _v, slope1 = side_pressure(edge, side, *args[:4], tuple(args[4:]), loss, derivative=True)
     best_u = np.zeros(edge.size)
     work = np.nonzero((slope0 > 0.0) & (slope1 < 0.0) & (edge > 1e-9))[0]
     lo, hi = tiny[work], edge[work].copy()
@@ -215,7 +239,7 @@ def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, 
         a = [x[work] for x in args]
         u = hi - f_hi * (hi - lo) / (f_hi - f_lo)
         u = np.where(np.isfinite(u) & (u > lo) & (u < hi), u, 0.5 * (lo + hi))
-        _v, f_u = side_pressure(u, side, *a[:4], a[4], loss, derivative=True)
+        _v, f_u = side_pressure(u, side, *a[:4], tuple(a[4:]), loss, derivative=True)
         positive = f_u > 0.0
         f_hi = np.where(positive & (last > 0), 0.5 * f_hi, f_hi)   # Illinois: stale end halved
         f_lo = np.where(~positive & (last < 0), 0.5 * f_lo, f_lo)
@@ -228,6 +252,6 @@ def max_side_pressure(edge, side, cos_theta0, WA, KA, offset, loss_coeff, loss, 
         best_u[work[keep]] = u[keep]
         work, lo, hi, f_lo, f_hi, last = (
             work[keep], lo[keep], hi[keep], f_lo[keep], f_hi[keep], last[keep])
-    peak = side_pressure(best_u, side, *args[:4], args[4], loss)
+    peak = side_pressure(best_u, side, *args[:4], tuple(args[4:]), loss)
     # u = 0+ counts too: the structural law's loss term jumps there.
     return np.maximum(peak, value0).reshape(shape)

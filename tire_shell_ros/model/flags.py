@@ -25,6 +25,7 @@ class Flag(enum.IntFlag):
     STALE_INPUT = 1 << 8           # node: an input older than stale_timeout
     REVERSED_ROTATION = 1 << 9     # Ω < 0 was solved as |Ω| (the model is for forward rolling)
     OVERDAMPED_WAVE = 1 << 10      # Eq. 39 gives b² < 0 on a side: no oscillation; b reported 0
+    LOSS_LAW_FAILED = 1 << 11      # a plug-in loss law raised or gave NaN/Inf here: NaN outputs
 
 
 def flag_names(mask):

@@ -85,7 +85,8 @@ def critical_WA(KA):
     return -4.0 + 2.0 * np.sqrt(4.0 + np.asarray(KA, dtype=float))
 
 
-def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
+def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13, *,
+                              viscous_CWA=None):
     """
     Return the viscous-equivalent CWA of the structural law in the free region (Eq. 64).
 
@@ -94,26 +95,35 @@ def structural_equivalent_CWA(WA, KA, gKA, side, iterations=60, rtol=1e-13):
     CWA·|q(CWA)| = g·KA; q itself depends on CWA through Eqs. 38-39. Solved per side by the
     Illinois method on a bracket [0, hi] that is doubled until it holds the root.
 
+    With ``viscous_CWA`` (the combined law) a viscous CWA_v acts beside the structural loss:
+    CWA = CWA_v + g·KA/|q(CWA)|, i.e. (CWA - CWA_v)·|q(CWA)| = g·KA, on [CWA_v, hi].
+
     Returns
     -------
     ndarray
-        CWA_eq (0 where g·KA is 0, i.e. at rest).
+        CWA_eq (0, or CWA_v, where g·KA is 0, i.e. at rest).
 
     """
     WA, KA, gKA = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (WA, KA, gKA)))
     shape = WA.shape
     WA, KA, gKA = WA.ravel(), KA.ravel(), gKA.ravel()
-    result = np.zeros(WA.size)
+    if viscous_CWA is None:
+        base = None
+        result = np.zeros(WA.size)
+    else:
+        base = np.broadcast_to(np.asarray(viscous_CWA, dtype=float), shape).ravel()
+        result = base.copy()
 
     def mismatch(cwa, idx):
         y, b_fwd_sq, b_aft_sq = wave_numbers_squared(WA[idx], KA[idx], cwa)
         q_sq = y + (b_fwd_sq if side > 0 else b_aft_sq)
-        return cwa * np.sqrt(np.maximum(q_sq, 0.0)) - gKA[idx]
+        own = cwa if base is None else cwa - base[idx]
+        return own * np.sqrt(np.maximum(q_sq, 0.0)) - gKA[idx]
 
     work = np.nonzero(gKA > 0.0)[0]
-    lo = np.zeros(work.size)
+    lo = np.zeros(work.size) if base is None else base[work].copy()
     f_lo = -gKA[work]
-    hi = gKA[work].copy()
+    hi = gKA[work].copy() if base is None else base[work] + gKA[work]
     f_hi = mismatch(hi, work)
     for _ in range(60):
         short = f_hi < 0.0

@@ -11,6 +11,7 @@ Illinois (modified regula falsi) iteration converges in a few solves, vectorized
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tire_shell_ros.model import loss_registry
 from tire_shell_ros.model.groups import deflection_from_theta0
 from tire_shell_ros.model.solve import contact_onset_deflection, solve
 from tire_shell_ros.model.tire import Tire
@@ -20,7 +21,7 @@ INVERSE_MAX_THETA0 = 0.9
 
 
 def deflection_for_load(tire: Tire, load_N: ArrayLike, omega_rad_s: ArrayLike,
-                        pressure_Pa: ArrayLike | None = None, *, loss: str = 'viscous',
+                        pressure_Pa: ArrayLike | None = None, *, loss: str | None = None,
                         include_shear: bool = False, tol_N: float = 1e-7,
                         max_iter: int = 60) -> NDArray[np.float64]:
     """
@@ -34,8 +35,8 @@ def deflection_for_load(tire: Tire, load_N: ArrayLike, omega_rad_s: ArrayLike,
         Vertical load [N], >= 0.
     omega_rad_s, pressure_Pa : array_like
         Operating point (see ``solve``).
-    loss : {'viscous', 'structural'}
-        Loss law.
+    loss : str or LossLaw, optional
+        Loss law (see ``solve``); default the tire file's.
     include_shear : bool
         Count the edge shear mismatch in the load (see ``solve``).
     tol_N : float
@@ -51,6 +52,7 @@ def deflection_for_load(tire: Tire, load_N: ArrayLike, omega_rad_s: ArrayLike,
         can touch the plane with no deflection at all).
 
     """
+    loss = loss_registry.law_for(tire, loss)
     if pressure_Pa is None:
         pressure_Pa = tire.inflation_pressure_Pa
     target, omega, p0 = np.broadcast_arrays(

@@ -9,21 +9,22 @@ For plots and figures; the hot path (``solve``) only needs the edges and the pea
 
 import numpy as np
 
-from tire_shell_ros.model import contact_patch, free_wave
+from tire_shell_ros.model import contact_patch, free_wave, loss_registry
 from tire_shell_ros.model.groups import dimensionless_groups, theta0_from_deflection
-from tire_shell_ros.model.solve import loss_coefficient, solve
+from tire_shell_ros.model.solve import solve
 
 
-def _point_terms(tire, omega_rad_s, deflection_m, pressure_Pa, loss):
+def _point_terms(tire, omega_rad_s, deflection_m, pressure_Pa, law):
     groups = dimensionless_groups(tire, abs(float(omega_rad_s)), float(pressure_Pa))
     WA, PA = float(groups['WA']), float(groups['PA'])
     KA = float(tire.KA)
-    coeff = float(loss_coefficient(tire, loss, abs(float(omega_rad_s)), groups['CWA']))
+    coeffs = tuple(float(c) for c in law.coefficients(np.asarray(abs(float(omega_rad_s))),
+                                                      groups))
     cos0 = float(np.cos(theta0_from_deflection(tire, deflection_m)))
-    return cos0, WA, KA, PA, contact_patch.static_offset(WA, KA, PA), coeff
+    return cos0, WA, KA, PA, contact_patch.static_offset(WA, KA, PA), coeffs
 
 
-def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='viscous'):
+def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss=None):
     """
     Return the contact pressure p(θ) = p0 + Pθ·E·h·α²/a [Pa] (NaN outside the patch).
 
@@ -35,8 +36,8 @@ def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='
         One operating point (see ``solve``).
     theta : array_like
         Angles from the axle's vertical, positive forward [rad].
-    loss : {'viscous', 'structural'}
-        Loss law.
+    loss : str or LossLaw, optional
+        Loss law (see ``solve``); default the tire file's.
 
     Returns
     -------
@@ -47,11 +48,12 @@ def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='
 
     """
     theta = np.asarray(theta, dtype=float)
-    sol = solve(tire, omega_rad_s, deflection_m, pressure_Pa, loss=loss)
+    law = loss_registry.law_for(tire, loss)
+    sol = solve(tire, omega_rad_s, deflection_m, pressure_Pa, loss=law)
     cos0, WA, KA, _PA, offset, coeff = _point_terms(
-        tire, omega_rad_s, deflection_m, pressure_Pa, loss)
+        tire, omega_rad_s, deflection_m, pressure_Pa, law)
     side = np.where(theta >= 0.0, 1.0, -1.0)
-    p_theta = contact_patch.side_pressure(np.abs(theta), side, cos0, WA, KA, offset, coeff, loss)
+    p_theta = contact_patch.side_pressure(np.abs(theta), side, cos0, WA, KA, offset, coeff, law)
     inside = (theta <= sol.theta_fwd) & (theta >= -sol.theta_aft)
     pressure = np.where(inside, float(pressure_Pa) + tire.shell_pressure_scale_Pa * p_theta,
                         np.nan)
@@ -59,7 +61,7 @@ def contact_pressure(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='
     return pressure, x_m
 
 
-def radial_deflection(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss='viscous'):
+def radial_deflection(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss=None):
     """
     Dimensionless radial deflection z(θ) all around the patch, for drawing standing waves.
 
@@ -69,9 +71,10 @@ def radial_deflection(tire, omega_rad_s, deflection_m, pressure_Pa, theta, loss=
     metres. Beyond |θ| = π the shape has no meaning (indefinite-diameter approximation).
     """
     theta = np.asarray(theta, dtype=float)
-    sol = solve(tire, omega_rad_s, deflection_m, pressure_Pa, loss=loss)
+    law = loss_registry.law_for(tire, loss)
+    sol = solve(tire, omega_rad_s, deflection_m, pressure_Pa, loss=law)
     cos0, WA, KA, PA, _offset, _coeff = _point_terms(
-        tire, omega_rad_s, deflection_m, pressure_Pa, loss)
+        tire, omega_rad_s, deflection_m, pressure_Pa, law)
     fwd, aft = float(sol.theta_fwd), float(sol.theta_aft)
     z_p = float(free_wave.inflated_particular_solution(WA, KA, PA))
     d_f, d_a = float(sol.decay_d), float(sol.decay_d_aft)

@@ -10,9 +10,10 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike
 
-from tire_shell_ros.model import contact_patch, free_wave
+from tire_shell_ros.model import contact_patch, free_wave, loss_registry
 from tire_shell_ros.model.flags import Flag
 from tire_shell_ros.model.groups import dimensionless_groups, omega_from_WA
+from tire_shell_ros.model.loss_laws import LossLaw, SHIPPED, VISCOUS
 from tire_shell_ros.model.tire import Tire
 
 # Above this θ0 the flattened arc is no tire deflection any more (and sec θ grows fast).
@@ -84,13 +85,14 @@ class Solution:
 
 
 def loss_coefficient(tire, loss, omega_rad_s, CWA):
-    """Return the loss coefficient of Eq. 22 (viscous CWA) or Eq. 63 (structural g·KA)."""
-    if loss == contact_patch.VISCOUS:
-        return CWA
-    if loss == contact_patch.STRUCTURAL or loss in contact_patch.STRUCTURAL_BRANCHES:
-        # Rate independent: the same at every speed above zero, absent at rest (Eq. 56).
-        return np.where(np.asarray(omega_rad_s) > 0.0, tire.structural_g * tire.KA, 0.0)
-    raise ValueError(f'loss must be one of {contact_patch.LOSS_LAWS}, not {loss!r}')
+    """
+    Return a shipped law's one loss coefficient: Eq. 22's viscous CWA or Eq. 63's g·KA.
+
+    The model itself asks the law (``LossLaw.coefficients``); this stays for callers of the
+    two one-coefficient laws.
+    """
+    law = loss_registry.law_for(tire, loss)
+    return law.coefficients(np.asarray(omega_rad_s), {'CWA': CWA})[0]
 
 
 def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
@@ -98,14 +100,19 @@ def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
     Cos θ0 at which the patch appears on the forward side: Pθ(0+) = 0 (Eq. 22, Eq. 24).
 
     At θ = 0, z̄ = cos θ0 - 1, z̄'' = cos θ0, z̄'''' = 5 cos θ0 and z̄' = 0, so Pθ(0+) is linear
-    in cos θ0. Contact needs cos θ0 below the returned value (>= 1: contact at any deflection).
+    in cos θ0. The loss law adds L·(1 - cos θ0) there (``LossLaw.axle_coefficient``: g·KA for
+    the structural law, 0 for the viscous one). Contact needs cos θ0 below the returned value
+    (>= 1: contact at any deflection). ``loss_coeff``: the law's coefficients (one array for
+    a one-coefficient law).
     """
     KA = tire.KA
-    extra = loss_coeff if loss == contact_patch.STRUCTURAL else 0.0 * loss_coeff
+    law = contact_patch.patch_law(loss)
+    coeffs = loss_coeff if isinstance(loss_coeff, tuple) else (loss_coeff,)
+    extra = law.axle_coefficient(coeffs)
     return (1.0 + KA + WA * PA / (1.0 + KA) + extra) / (8.0 + KA + extra)
 
 
-def virtual_onset_cos_theta0(tire, WA, PA, CWA):
+def virtual_onset_cos_theta0(tire, WA, PA, CWA, loss=VISCOUS):
     """
     Cos θ0 at which Pθ first gets a positive value ahead of θ = 0 (viscous law).
 
@@ -116,15 +123,17 @@ def virtual_onset_cos_theta0(tire, WA, PA, CWA):
     onset the edges are the two roots of G(θ) = N/cos θ0 either side of that minimum, so they
     grow like c1·sqrt(H - H_v) ± c2 with H_v where N/cos θ0 = G_min: returned as N/G_min
     (<= the onset's cos θ0; > 1 means H_v < 0). The lookup table's sqrt coordinate starts at
-    H_v, which makes the edges near-linear in it right from the onset.
+    H_v, which makes the edges near-linear in it right from the onset. Any law whose damping
+    term is proportional to cos θ0 (``LossLaw.shape_proportional``) has the same form: pass
+    it as ``loss`` and its coefficients as ``CWA`` (one array for one coefficient).
     """
     KA = np.broadcast_to(np.asarray(tire.KA, dtype=float), np.shape(WA))
     N = 1.0 + KA + WA * PA / (1.0 + KA)
-    one = np.ones(np.broadcast(WA, PA, CWA).shape)
+    coeffs = CWA if isinstance(CWA, tuple) else (CWA,)
+    one = np.ones(np.broadcast(WA, PA, *coeffs).shape)
     # max over θ of Pθ at cos θ0 = 1; G is unimodal over [0, 0.8] (its sec θ terms dominate).
     peak = contact_patch.max_side_pressure(0.8 * one, 1.0, one, WA, KA,
-                                           contact_patch.static_offset(WA, KA, PA), CWA,
-                                           contact_patch.VISCOUS)
+                                           contact_patch.static_offset(WA, KA, PA), CWA, loss)
     return N / (N - peak)
 
 
@@ -147,16 +156,18 @@ def structural_kink_cos_theta0(WA, KA, PA):
     return 1.0 / np.sqrt(S)
 
 
-def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss='viscous'):
+def contact_onset_deflection(tire, omega_rad_s, pressure_Pa, loss=None):
     """Return the smallest deflection H [m] with a patch at (Ω, p0); 0: any deflection has one."""
-    groups = dimensionless_groups(tire, np.abs(omega_rad_s), pressure_Pa)
-    coeff = loss_coefficient(tire, loss, np.abs(omega_rad_s), groups['CWA'])
-    c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeff, loss)
+    law = loss_registry.law_for(tire, loss)
+    omega = np.abs(omega_rad_s)
+    groups = dimensionless_groups(tire, omega, pressure_Pa)
+    coeffs = law.coefficients(omega, groups)
+    c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeffs, law)
     return tire.outer_radius_m * (1.0 - np.minimum(c_on, 1.0))
 
 
 def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
-          pressure_Pa: ArrayLike | None = None, *, loss: str = 'viscous',
+          pressure_Pa: ArrayLike | None = None, *, loss: str | LossLaw | None = None,
           include_shear: bool = False, below_flat: bool = False) -> Solution:
     """
     Solve the report's model at operating points.
@@ -171,11 +182,15 @@ def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
         Tire deflection H [m] against the plane, H = a0·(1 - cos θ0).
     pressure_Pa : array_like, optional
         Inflation pressure p0 [Pa]; default the tire's.
-    loss : {'viscous', 'structural'}
-        Loss law: viscous (sections III-VI) or structural / hysteresis (section VII). The lookup
-        table also solves ``'structural_inner'`` / ``'structural_outer'``: the structural law
-        with |z̄| replaced by -z̄ / +z̄ at every θ (``contact_patch.STRUCTURAL_BRANCHES``), whose
-        edges are the structural law's inside and outside the θ0 crossing.
+    loss : str or LossLaw, optional
+        Loss law (``model.loss_laws``): ``'viscous'`` (sections III-VI), ``'structural'``
+        (hysteresis, section VII), ``'combined'`` (both), a plug-in's registered name
+        (``model.loss_registry``) or a ``LossLaw``; default the tire file's ``loss.law``
+        (viscous when it names none). The lookup table also solves a kinked law's branches
+        (``law.branch('inner')``, or ``'structural_inner'`` / ``'structural_outer'``): |z̄|
+        replaced by -z̄ / +z̄ at every θ, whose edges are the law's inside and outside the θ0
+        crossing. A law that raises or returns NaN/Inf at a point flags it LOSS_LAW_FAILED
+        (NaN outputs); an unknown law or wrong parameters raise ``LossLawError``.
     include_shear : bool
         Add the edge shear mismatch Q_F, Q_A (Eqs. 49-52) to load and moment (Eq. 53). The
         report leaves them out (end of section V); they are reported either way.
@@ -190,10 +205,90 @@ def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
     Solution
 
     """
+    law = loss_registry.law_for(tire, loss)
     if pressure_Pa is None:
         pressure_Pa = tire.inflation_pressure_Pa
     omega_in, H_in, p_in = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (omega_rad_s, deflection_m, pressure_Pa)))
+    if type(law) in SHIPPED.values():
+        return _solve(tire, law, omega_in, H_in, p_in, include_shear, below_flat)
+    # A plug-in: an exception of its own fails the points it was raised for, not the vector.
+    guarded = _Guarded(law)
+    try:
+        return _solve(tire, guarded, omega_in, H_in, p_in, include_shear, below_flat)
+    except _LawRaised:
+        pass
+    points = [np.ravel(x) for x in (omega_in, H_in, p_in)]
+    each = []
+    for k in range(points[0].size):
+        args = [x[k:k + 1] for x in points]
+        try:
+            each.append(_solve(tire, guarded, *args, include_shear, below_flat))
+        except _LawRaised:
+            each.append(_failed_point(tire, *args))
+    return Solution(**{name: np.concatenate([getattr(one, name) for one in each])
+                       .reshape(omega_in.shape) for name in SOLUTION_FIELDS})
+
+
+class _LawRaised(Exception):
+    """A plug-in law raised inside ``_solve`` (the points are then solved one by one)."""
+
+
+class _Guarded(LossLaw):
+    """A plug-in law whose exceptions become ``_LawRaised`` (its attributes are the law's)."""
+
+    def __init__(self, law):
+        self.law = law
+        for attr in ('name', 'jumps_at_rest', 'kinked', 'needs_slope', 'shape_proportional',
+                     'tire', 'branch_name', 'parameters'):
+            setattr(self, attr, getattr(law, attr, None))
+
+    def _call(self, method, *args):
+        try:
+            return getattr(self.law, method)(*args)
+        except Exception as exc:
+            raise _LawRaised(f'{self.law.name}.{method}: {type(exc).__name__}: {exc}') from exc
+
+    def coefficients(self, omega_rad_s, groups):
+        coeffs = self._call('coefficients', omega_rad_s, groups)
+        return tuple(np.broadcast_to(np.asarray(c, dtype=float), np.shape(omega_rad_s))
+                     for c in coeffs)
+
+    def patch_term(self, coeffs, z0, z1, side, z2=None):
+        if z2 is None:
+            return self._call('patch_term', coeffs, z0, z1, side)
+        return self._call('patch_term', coeffs, z0, z1, side, z2)
+
+    def free_CWA(self, WA, KA, coeffs):
+        return self._call('free_CWA', WA, KA, coeffs)
+
+    def axle_coefficient(self, coeffs):
+        return self._call('axle_coefficient', coeffs)
+
+
+def _failed_point(tire, omega, H, p):
+    """Return the ``Solution`` of points a loss law failed at: NaN, LOSS_LAW_FAILED."""
+    nan = np.full(omega.shape, np.nan)
+    values = {name: nan.copy() for name in SOLUTION_FIELDS}
+    values.update(omega_rad_s=omega.copy(), deflection_m=H.copy(), pressure_Pa=p.copy(),
+                  KA=np.full(omega.shape, float(tire.KA)),
+                  alpha2=np.full(omega.shape, tire.alpha2),
+                  c_bar=np.full(omega.shape, tire.viscous_c_bar),
+                  flags=np.full(omega.shape, int(Flag.LOSS_LAW_FAILED), dtype=np.int64))
+    return Solution(**values)
+
+
+def _finite(arrays):
+    """Return True where every array of ``arrays`` is finite (one broadcast shape)."""
+    ok = True
+    for array in arrays:
+        ok = ok & np.isfinite(array)
+    return ok
+
+
+def _solve(tire, law, omega_in, H_in, p_in, include_shear, below_flat):
+    """``solve`` once the law and the broadcast inputs are known (see there)."""
+    checked = isinstance(law, _Guarded)
     shape = omega_in.shape
     flags = np.zeros(shape, dtype=np.int64)
 
@@ -219,31 +314,42 @@ def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
     WA, PA = groups['WA'], groups['PA']
     KA = np.full(shape, float(tire.KA))
     offset = contact_patch.static_offset(WA, KA, PA)
-    coeff = loss_coefficient(tire, loss, omega, groups['CWA'])
+    coeff = law.coefficients(omega, groups)
+    if checked:
+        # A law's NaN/Inf fails that point: solved at a zero loss stand-in, then blanked.
+        failed = ~invalid & ~_finite(coeff)
+        coeff = tuple(np.where(failed, 0.0, c) for c in coeff)
 
     # Patch edges: first zeros of Pθ on each side (section IV).
-    fwd, found_f = contact_patch.find_edges(cos0, WA, KA, offset, coeff, loss, +1.0)
-    aft, found_a = contact_patch.find_edges(cos0, WA, KA, offset, coeff, loss, -1.0)
+    fwd, found_f = contact_patch.find_edges(cos0, WA, KA, offset, coeff, law, +1.0)
+    aft, found_a = contact_patch.find_edges(cos0, WA, KA, offset, coeff, law, -1.0)
     flags |= np.where(~(found_f & found_a), int(Flag.EDGE_NOT_FOUND), 0)
     no_contact = (fwd == 0.0) & (aft == 0.0)
     flags |= np.where(no_contact, int(Flag.NO_CONTACT), 0)
 
     # Contact pressure p = p0 + Pθ·E·h·α²/a (DESIGN.md); none on the ground without contact.
     scale = tire.shell_pressure_scale_Pa
-    peak_f = contact_patch.max_side_pressure(fwd, +1.0, cos0, WA, KA, offset, coeff, loss)
-    peak_a = contact_patch.max_side_pressure(aft, -1.0, cos0, WA, KA, offset, coeff, loss)
+    peak_f = contact_patch.max_side_pressure(fwd, +1.0, cos0, WA, KA, offset, coeff, law)
+    peak_a = contact_patch.max_side_pressure(aft, -1.0, cos0, WA, KA, offset, coeff, law)
     max_pressure = np.where(no_contact, 0.0, p0 + scale * np.maximum(peak_f, peak_a))
 
-    # Free region (section V). The structural law's equivalent CWA differs fore and aft.
-    if loss == contact_patch.VISCOUS:
-        cwa_f = cwa_a = groups['CWA']
+    # Free region (section V): the law's viscous CWA, or its equivalent there (Eq. 64), which
+    # may differ fore and aft.
+    cwa_f, cwa_a = law.free_CWA(WA, KA, coeff)
+    if cwa_a is cwa_f:
         y_f, b_f_sq, b_a_sq = free_wave.wave_numbers_squared(WA, KA, cwa_f)
         y_a = y_f
     else:
-        cwa_f = free_wave.structural_equivalent_CWA(WA, KA, coeff, +1)
-        cwa_a = free_wave.structural_equivalent_CWA(WA, KA, coeff, -1)
         y_f, b_f_sq, _ = free_wave.wave_numbers_squared(WA, KA, cwa_f)
         y_a, _, b_a_sq = free_wave.wave_numbers_squared(WA, KA, cwa_a)
+    if checked:
+        cwa_f, cwa_a = (np.broadcast_to(np.asarray(c, dtype=float), shape) for c in (cwa_f, cwa_a))
+        ends = [contact_patch.side_pressure(np.where(np.isfinite(u), u, 0.0), side, cos0, WA, KA,
+                                            offset, coeff, law)
+                for u, side in ((np.zeros(shape), 1.0), (np.zeros(shape), -1.0), (fwd, 1.0),
+                                (aft, -1.0))]
+        failed |= ~invalid & ~_finite([cwa_f, cwa_a, peak_f, peak_a] + ends)
+        invalid = invalid | failed
     d_f, d_a = np.sqrt(y_f), np.sqrt(y_a)
     b_f, b_a = np.sqrt(np.maximum(b_f_sq, 0.0)), np.sqrt(np.maximum(b_a_sq, 0.0))
     flags |= np.where((b_f_sq < 0.0) | (b_a_sq < 0.0), int(Flag.OVERDAMPED_WAVE), 0)
@@ -281,6 +387,9 @@ def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
 
     def blank(values):
         return np.where(invalid, np.nan, values)
+
+    if checked:
+        flags = np.where(failed, int(Flag.LOSS_LAW_FAILED), flags)
 
     full = np.broadcast_to
     return Solution(

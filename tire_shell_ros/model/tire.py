@@ -48,6 +48,12 @@ class Tire:
         Speeds above this are invalid input (NaN + INPUT_INVALID), not extrapolated physics.
     max_pressure_Pa : float
         Inflation pressures above this are invalid input.
+    loss_law : str
+        The tire file's ``loss.law``: the law its solves use unless one is chosen ('': none
+        named, viscous; ``model.loss_registry``).
+    loss_parameters : tuple of (str, float)
+        That law's own numbers from the tire file's ``loss`` section, sorted by key (part of
+        ``as_dict``, hence of a table's header and cache key).
 
     """
 
@@ -66,6 +72,8 @@ class Tire:
     weak_decay_threshold: float = 0.1
     max_speed_mps: float = 150.0
     max_pressure_Pa: float = 1.0e6
+    loss_law: str = ''
+    loss_parameters: tuple[tuple[str, float], ...] = ()
 
     @property
     def alpha2(self):
