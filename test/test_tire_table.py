@@ -182,6 +182,18 @@ def test_rows_are_ordered_by_wheel_then_stamp_then_log_time(tables):
     assert ordered == keys
 
 
+def test_the_query_docs_bags_shows_runs(tables, processed):
+    # docs/bags.md: duckdb.sql("SELECT wheel, max(load_N) FROM 'drive.parquet' WHERE ...")
+    query = "SELECT wheel, max(load_N) FROM 'drive.parquet' WHERE flags = 0 GROUP BY wheel"
+    with duckdb.connect() as con:
+        con.execute(f"SET file_search_path = '{processed.parent}'")
+        got = dict(con.execute(query + ' ORDER BY wheel').fetchall())
+    table = read_columns(processed)
+    want = {w: table['load_N'][(table['wheel'] == w) & (table['flags'] == 0)].max()
+            for w in ('fl', 'fr', 'rl', 'rr')}
+    assert got == want and all(v > 1000.0 for v in got.values())
+
+
 @pytest.mark.parametrize('fmt', TABLE_FORMATS)
 def test_two_runs_write_byte_identical_files(processed, tables, tmp_path, fmt):
     path, _rows = tables[fmt]

@@ -58,6 +58,8 @@ TEXT_COLUMNS = ('wheel', 'flags_text')
 # (pyarrow), polars and DuckDB alike; level 3 is zstd's own default.
 PARQUET_COMPRESSION = 'zstd'
 PARQUET_COMPRESSION_LEVEL = 3
+# Rows per row group, fixed (not the library's default, which may change between versions).
+PARQUET_ROW_GROUP_ROWS = 1 << 20
 SECOND_NS = 1_000_000_000
 _STAMP = np.dtype([('sec', '<i4'), ('nanosec', '<u4')])
 # A flag mask fits in an int64 exactly while it is below 2**53 (a float64's integers).
@@ -228,7 +230,8 @@ def arrow_table(columns):
 
 def write_parquet(columns, stream):
     """Write the columns as Parquet into a binary stream (fixed compression and settings)."""
-    pq.write_table(arrow_table(columns), stream, compression=PARQUET_COMPRESSION,
+    pq.write_table(arrow_table(columns), stream, row_group_size=PARQUET_ROW_GROUP_ROWS,
+                   compression=PARQUET_COMPRESSION,
                    compression_level=PARQUET_COMPRESSION_LEVEL, write_statistics=True,
                    store_schema=True)
 
