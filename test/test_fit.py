@@ -10,6 +10,7 @@ import contextlib
 import io
 import json
 import math
+import re
 import subprocess
 
 import numpy as np
@@ -21,7 +22,7 @@ from tire_shell_ros.fit import quantities as q
 from tire_shell_ros.fit.observations import load_observations
 from tire_shell_ros.fit.solver import fit
 from tire_shell_ros.model import solve
-from tire_shell_ros.model.units import PSI_Pa
+from tire_shell_ros.model.units import MPH_mps, PSI_Pa
 from tire_shell_ros.tire_file import load_tire
 
 BIAS, BELTED = 'bias_ply_7.50x14', 'belted_7.50x14'
@@ -382,3 +383,30 @@ def test_the_installed_script_refuses_bad_files_with_exit_2(text, expected, tmp_
     assert done.stderr.startswith(f'tire-shell fit: error: {path}: ')
     assert expected in done.stderr
     assert 'Traceback' not in done.stderr
+
+
+# ------------------------------------------------------------------------------- docs/fit.md
+def test_the_docs_example_loads_and_its_numbers_are_the_conversions(source_root, tmp_path):
+    text = (source_root / 'docs' / 'fit.md').read_text(encoding='utf-8')
+    example = re.search(r'```yaml\n(.*?)```', text, flags=re.S).group(1)
+    observation_set = load_observations(write(tmp_path / 'report.yaml', yaml.safe_load(example)))
+    static_bias, static_belted, crossing = observation_set.observations
+    assert static_bias.point.pressure_Pa == pytest.approx(24.0 * PSI_Pa, abs=0.005)
+    assert static_bias.value == pytest.approx(28.5 * PSI_Pa, abs=0.5)
+    assert static_belted.value == pytest.approx(25.5 * PSI_Pa, abs=0.05)
+    assert static_bias.sigma == pytest.approx(0.5 * PSI_Pa, rel=0.01)
+    assert crossing.value == pytest.approx(40.0 * MPH_mps, abs=0.005)
+    assert crossing.quantity == q.CROSSOVER and crossing.aliases == ('bias', 'belted')
+
+
+def test_the_docs_list_the_json_keys_the_cli_prints(source_root, fitted):
+    text = (source_root / 'docs' / 'fit.md').read_text(encoding='utf-8')
+    table = text.split('`--json` prints one object:')[1].split('\n\n')[1]
+    documented = set()
+    for line in table.splitlines()[2:]:
+        documented |= set(re.findall(r'`(\w+)`', line.split('|')[1]))
+    result, _out_dir = fitted
+    assert documented == set(result)
+    residual_line = next(line for line in table.splitlines() if line.startswith('| `residuals`'))
+    assert set(re.findall(r'`(\w+)`', residual_line.split('|')[2])) == set(
+        result['residuals'][0])
