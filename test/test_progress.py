@@ -110,6 +110,10 @@ def test_without_a_bar_notes_are_lines_and_counts_are_silent():
         bar.note('read 12 messages')
         bar.write('a.mcap: 12 outputs')                     # a result prints, quiet or not
     assert out.getvalue() == 'a.mcap: 12 outputs\n' and err.getvalue() == ''
+    out = io.StringIO()
+    with Progress('figures', line_prefix='', stdout=out, stderr=err) as bar:
+        bar.note('wrote fig05.png')
+    assert out.getvalue() == 'wrote fig05.png\n' and err.getvalue() == ''
 
 
 COUNTED = """

@@ -13,8 +13,8 @@ package. The policy:
   (its lines, ``--json``), never a redraw.
 - Without a bar, counts (``update``) show nothing. A step note (``note``, the text callbacks
   ``build_table(progress=...)`` and ``process_bag(progress=...)`` take) is printed as a line
-  ``<label>: <text>`` on standard output, as these commands printed them before bars, unless
-  ``--quiet``; with a bar it is the bar's trailing text instead.
+  ``<label>: <text>`` (or another prefix) on standard output, as these commands printed them
+  before bars, unless ``--quiet``; with a bar it is the bar's trailing text instead.
 - Result lines (``write``) are printed in every case, ``--quiet`` included, above the bar
   when there is one (``tqdm.write`` clears and redraws it).
 """
@@ -83,6 +83,9 @@ class Progress:
         The command's ``--quiet``: no bar and no step lines.
     stdout, stderr : file, optional
         Where lines and the bar go; default ``sys.stdout`` and ``sys.stderr`` at creation.
+    line_prefix : str, optional
+        What a note's line starts with; default ``'<label>: '`` (``''`` for a command whose
+        lines never had a prefix).
 
     Examples
     --------
@@ -96,8 +99,9 @@ class Progress:
     """
 
     def __init__(self, label, *, total=None, unit='it', unit_scale=False, quiet=False,
-                 stdout=None, stderr=None):
+                 stdout=None, stderr=None, line_prefix=None):
         self.label = label
+        self.line_prefix = f'{label}: ' if line_prefix is None else line_prefix
         self.quiet = quiet
         self._stdout = sys.stdout if stdout is None else stdout
         stderr = sys.stderr if stderr is None else stderr
@@ -129,7 +133,7 @@ class Progress:
         if self._bar is not None:
             self._bar.set_postfix_str(str(text))
         elif not self.quiet:
-            print(f'{self.label}: {text}', file=self._stdout, flush=True)
+            print(f'{self.line_prefix}{text}', file=self._stdout, flush=True)
 
     def write(self, text):
         """Print a result line on standard output (above the bar when there is one)."""
