@@ -20,10 +20,11 @@ import yaml
 from tire_shell_ros.cli.main import main
 from tire_shell_ros.fit import quantities as q
 from tire_shell_ros.fit.observations import load_observations
+from tire_shell_ros.fit.output import write_fitted_tires
 from tire_shell_ros.fit.solver import fit
 from tire_shell_ros.model import solve
 from tire_shell_ros.model.units import MPH_mps, PSI_Pa
-from tire_shell_ros.tire_file import load_tire
+from tire_shell_ros.tire_file import load_tire, tire_to_dict
 
 BIAS, BELTED = 'bias_ply_7.50x14', 'belted_7.50x14'
 THETA0 = 0.375
@@ -190,6 +191,24 @@ def test_the_written_tires_load_and_reproduce_the_fitted_values(fitted, syntheti
                                  [tires[a] for a in observation.aliases], observation.point,
                                  of=observation.of)
         assert value == pytest.approx(record['fitted'], rel=1e-12)
+
+
+def test_a_users_flow_style_tire_file_is_fitted_and_written_loadable(tmp_path):
+    base = load_tire(BIAS)
+    user = tmp_path / 'mine.yaml'
+    user.write_text(json.dumps(tire_to_dict(base.replace(name='mine'))))     # JSON is YAML
+    truth = base.replace(thickness_m=0.035)
+    document = {'name': 'flow', 'tires': {'mine': str(user)},
+                'free': [{'key': 'shell.thickness_m', 'tires': ['mine'], 'bounds': [0.02, 0.06]}],
+                'observations': [point_observation('mine', truth, 'max_pressure_Pa', 0.0,
+                                                   24 * PSI_Pa)]}
+    result = fit(load_observations(write(tmp_path / 'flow.yaml', document)))
+    paths = write_fitted_tires(result, tmp_path / 'out')
+    tire = load_tire(str(paths['mine']))
+    assert paths['mine'].name == 'mine_flow.yaml' and tire.name == 'mine_flow'
+    assert tire.thickness_m == result.parameters['mine']['shell.thickness_m']
+    assert tire.thickness_m == pytest.approx(0.035, rel=1e-6)
+    assert tire.replace(name='mine', thickness_m=base.thickness_m) == base.replace(name='mine')
 
 
 def test_the_cli_prints_progress_and_tables_and_keeps_existing_files(synthetic, tmp_path,

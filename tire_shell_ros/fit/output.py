@@ -76,7 +76,8 @@ def _edited_text(text, replacements, header):
     Return ``text`` with scalar values replaced in place, or None where it cannot be done.
 
     ``replacements`` maps a dotted key to (new YAML text, comment or None); a comment replaces
-    the rest of the value's line.
+    the rest of the value's line when nothing but a comment follows the value there (a flow
+    mapping's next entries stay).
     """
     try:
         nodes = dict(_value_nodes(yaml.compose(text, Loader=yaml.SafeLoader)))
@@ -88,9 +89,11 @@ def _edited_text(text, replacements, header):
     for key, (new, comment) in replacements.items():
         node = nodes[key]
         start, end = node.start_mark.index, node.end_mark.index
-        if comment is not None:
-            line_end = text.find('\n', end)
-            end = len(text) if line_end < 0 else line_end
+        line_end = text.find('\n', end)
+        line_end = len(text) if line_end < 0 else line_end
+        rest = text[end:line_end].strip()
+        if comment is not None and (not rest or rest.startswith('#')):
+            end = line_end               # the value ends its line: its comment is replaced
             new = f'{new}  # {comment}'
         elif text[start:end].endswith('\n'):
             new += '\n'                  # a block scalar's span ends with its line
