@@ -364,6 +364,10 @@ BAD = {
     'of on a point quantity': (with_observation(of='load_N'),
                                'observations[0].of: only crossover_speed_mps and '
                                'peak_speed_mps take `of`'),
+    'nothing computable': (crossover(of='KA'), 'no observation can be computed with the start '
+                                               'values: observations[0] (crossover_speed_mps of '
+                                               'KA, bias/belted): KA of belted_7.50x14 does not '
+                                               'cross'),
     'unknown tire': ({**small_document(), 'tires': {'bias': 'no_such_tire'}},
                      "tires.bias: unknown tire 'no_such_tire'"),
     'no free values': ({**small_document(), 'free': []}, 'free: must be a list of free values'),
