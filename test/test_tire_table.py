@@ -37,12 +37,14 @@ from tire_shell_ros.bag.tire_messages import (
     encode_wrench_stamped,
 )
 from tire_shell_ros.bag.tire_table import (
+    _temporary,
     COLUMNS,
     default_table_path,
     pair_stamps,
     read_columns,
     TABLE_FORMATS,
     TableExistsError,
+    temporary_pattern,
     write_table,
 )
 from tire_shell_ros.model.flags import flag_names
@@ -227,6 +229,15 @@ def test_an_existing_table_is_refused_unless_overwrite(processed, tmp_path):
     with pytest.raises(BagError, match='inside'):        # never into the bag it reads
         write_table(processed, processed / 'metadata.yaml', 'csv', overwrite=True)
     assert (processed / 'metadata.yaml').read_text().startswith('rosbag2_bagfile_information')
+
+
+def test_temporary_names_match_the_pattern_a_cleaner_looks_for(tmp_path):
+    path, fd = _temporary(tmp_path / 'drive.csv')
+    os.close(fd)
+    assert temporary_pattern('drive.csv').fullmatch(path.name)
+    assert path.parent == tmp_path and path.name.startswith('.drive.csv.')
+    assert not temporary_pattern('drive.csv').fullmatch('.drive.csv.tmp')
+    assert not temporary_pattern('drive.csv').fullmatch(path.name.replace('drive', 'drivex'))
 
 
 def test_default_table_path_is_the_bag_name_here(processed):

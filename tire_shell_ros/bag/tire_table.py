@@ -32,6 +32,7 @@ import csv
 import io
 import os
 import pathlib
+import re
 import secrets
 
 import numpy as np
@@ -255,10 +256,19 @@ def write_csv(columns, stream):
 WRITERS = {'parquet': write_parquet, 'csv': write_csv}
 
 
+# A table's temporary name: ``.<name>.<12 hex digits>.tmp`` beside it (``temporary_pattern``).
+_TOKEN_BYTES = 6
+
+
+def temporary_pattern(table_name):
+    """Return the regex of the temporary names a table ``table_name`` is written under."""
+    return re.compile(rf'\.{re.escape(table_name)}\.[0-9a-f]{{{2 * _TOKEN_BYTES}}}\.tmp')
+
+
 def _temporary(path):
     """Create a new temporary file beside ``path``: (its path, descriptor)."""
     while True:
-        tmp = path.with_name(f'.{path.name}.{secrets.token_hex(6)}.tmp')
+        tmp = path.with_name(f'.{path.name}.{secrets.token_hex(_TOKEN_BYTES)}.tmp')
         try:
             return tmp, folder.create_new(tmp)
         except FileExistsError:
@@ -400,4 +410,4 @@ def default_table_path(bag_path, fmt, directory='.'):
 
 
 __all__ = ['COLUMNS', 'TABLE_FORMATS', 'TableExistsError', 'default_table_path', 'read_columns',
-           'write_columns', 'write_table']
+           'temporary_pattern', 'write_columns', 'write_table']
