@@ -18,7 +18,9 @@ bounded safe loader, as tire files are read, and the tire files it names through
 Anything the fit cannot use raises ``ObservationError`` naming the file and the entry
 (``report.yaml: observations[3]: unknown quantity 'lod_N'``), before any fitting starts: every
 observation's operating point is solved once with the starting constants, so a point outside
-a tire's validity or an unknown loss law is caught here.
+a tire's validity or an unknown loss law is caught here. An observation without ``loss`` is
+solved with the model's default law: viscous, or the law its tire file names (``loss.law``), as
+``tire-shell solve`` does.
 """
 
 import dataclasses
@@ -44,7 +46,6 @@ TOP_FIELDS = ('name', 'description', 'tires', 'free', 'observations')
 FREE_FIELDS = ('key', 'tires', 'bounds')
 OBSERVATION_FIELDS = ('tire', 'tires', 'quantity', 'of', 'speed_mps', 'omega_rad_s', 'theta0',
                       'deflection_m', 'pressure_Pa', 'loss', 'value', 'sigma', 'source')
-DEFAULT_LOSS = 'viscous'
 # Start values of one shared constant in different tire files must agree to this (relative).
 SHARED_START_RTOL = 1e-12
 
@@ -321,7 +322,7 @@ def _observation(path, index, entry, tires):
     for name, value in numbers.items():
         if value < 0.0:
             _fail(path, f'{where}.{name}', f'must be >= 0, got {value:g}')
-    loss = _text(path, f'{where}.loss', entry.get('loss', DEFAULT_LOSS))
+    loss = _text(path, f'{where}.loss', entry['loss']) if 'loss' in entry else None
     point = q.OperatingPoint(loss=loss, **numbers)
     observation = Observation(
         index=index, quantity=quantity, aliases=aliases, of=of, point=point,
@@ -338,7 +339,7 @@ def _check_point(path, where, alias, tire, point):
     omega = point.omega_for(tire)
     try:
         solution = solve(tire, 0.0 if omega is None else omega, point.deflection_for(tire),
-                         point.pressure_for(tire), loss=point.loss)
+                         point.pressure_for(tire), **point.solve_options())
     except ValueError as exc:       # model.solve refuses a loss law it does not know
         _fail(path, f'{where}.loss', str(exc))
     if int(solution.flags) & int(Flag.INPUT_INVALID):

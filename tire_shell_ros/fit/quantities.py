@@ -73,8 +73,9 @@ class OperatingPoint:
         deflection H [m] (the same for every tire); exactly one.
     pressure_Pa : float or None
         Inflation pressure [Pa]; None: each tire's own.
-    loss : str
-        Loss law, passed to ``model.solve`` as it is (which says if it knows it).
+    loss : str or None
+        Loss law, passed to ``model.solve`` as it is (which says if it knows it); None: the
+        model's default, the law the tire file names (viscous when it names none).
 
     """
 
@@ -83,7 +84,11 @@ class OperatingPoint:
     theta0: float | None = None
     deflection_m: float | None = None
     pressure_Pa: float | None = None
-    loss: str = 'viscous'
+    loss: str | None = None
+
+    def solve_options(self):
+        """Return the keyword arguments of ``model.solve`` this point sets (its loss law)."""
+        return {} if self.loss is None else {'loss': self.loss}
 
     def omega_for(self, tire):
         """Wheel speed Ω [rad/s] of this point for a tire (None for a speed scan)."""
@@ -128,7 +133,7 @@ def point_values(tire, of, omega_rad_s, point):
 
     """
     solution = solve(tire, omega_rad_s, point.deflection_for(tire), point.pressure_for(tire),
-                     loss=point.loss)
+                     **point.solve_options())
     if of == PATCH_LENGTH:
         values = solution.theta_fwd + solution.theta_aft
     else:
