@@ -20,6 +20,8 @@
 # with the structural g shared by both tires, since section VII gives one loss law for both.
 # `tire-shell claims --refit` reruns the comparison and rewrites the shipped fit.
 name: report_fit
+description: >-
+  The report's printed results (sections VI and VII): the constants that reproduce them.
 tires:
   bias: bias_ply_7.50x14
   belted: belted_7.50x14

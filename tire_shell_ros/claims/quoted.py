@@ -109,7 +109,7 @@ def finding(observation, tires):
     text, _shown = _display(value, observation.unit)
     off = value / observation.value - 1.0 if observation.value else math.nan
     within = abs(normalized) <= rec.REPRODUCED_WITHIN_SIGMA
-    text += f' ({rec.percent(off)}, {rec.sigmas(normalized)})'
+    text += f' ({rec.percent(off, 1)}, {rec.sigmas(normalized)})'
     return rec.Finding(text=text, verdict=rec.REPRODUCED if within else rec.OFF,
                        numbers={'value': value, 'unit': observation.unit,
                                 'normalized': normalized, 'relative': off})

@@ -120,5 +120,5 @@ def percent(ratio, digits=0, signed=True):
 
 
 def sigmas(normalized):
-    """Format a normalized residual ('+1.3σ')."""
-    return f'{normalized:+.1f}σ'
+    """Format a normalized residual ('+1.32σ')."""
+    return f'{normalized:+.2f}σ'

@@ -228,7 +228,8 @@ def claim_under_40_psi(sets):
         key='fig08_under_40_psi', source='section VI, Fig. 8',
         claim='"at the usual inflation of 24 psi, contact pressures would normally not exceed '
               '40 psi under ordinary driving conditions"',
-        report=f'under 40 psi up to {ORDINARY_DRIVING_MPH:g} mph (ours: "ordinary driving")',
+        report=f'under {PRESSURE_BOUND_PSI:g} psi in ordinary driving (taken as up to '
+               f'{ORDINARY_DRIVING_MPH:g} mph)',
         findings=_findings(sets, _under_40_psi))
 
 
@@ -417,7 +418,8 @@ def _deflection_free(bias, belted):
             values = np.array([getattr(run, field) for run in runs])
             worst = max(worst, float(np.max(np.abs(values - values[0]))))
     text = (f'd, b_F, b_A and the critical speed at θ0 = {THETA0_RANGE[0]:g} and '
-            f'{THETA0_RANGE[1]:g}, 24 and 40 psi: largest difference {worst:.0e}')
+            f'{THETA0_RANGE[1]:g}, 24 and 40 psi: '
+            + ('identical' if worst == 0.0 else f'largest difference {worst:.1e}'))
     return rec.Finding(text=text, verdict=_verdict(worst == 0.0),
                        numbers={'max_difference': worst})
 
