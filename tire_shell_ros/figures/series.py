@@ -96,10 +96,23 @@ class FigureData:
     legend_columns: int = 1
 
 
+REPORT_TIRE_WORDS = {'bias_ply_7.50x14': 'bias ply', 'belted_7.50x14': 'belted'}
+# The fitted tires of config/observations/report.yaml: '<report tire>_report_fit'.
+REPORT_FIT_SUFFIX = '_report_fit'
+
+
 def tire_label(tire):
-    """Short legend name: 'bias ply, KA 350' for the report's tires, else the tire's name."""
-    kind = {'bias_ply_7.50x14': 'bias ply', 'belted_7.50x14': 'belted'}.get(tire.name, tire.name)
-    return f'{kind}, KA {tire.KA:g}'
+    """
+    Short legend name: 'bias ply, KA 350' for the report's tires, else the tire's name.
+
+    The report-fit tires are 'bias ply (report fit), KA 350'.
+    """
+    base = tire.name.removesuffix(REPORT_FIT_SUFFIX)
+    kind = REPORT_TIRE_WORDS.get(base)
+    if kind is None:
+        return f'{tire.name}, KA {tire.KA:g}'
+    fitted = ' (report fit)' if base != tire.name else ''
+    return f'{kind}{fitted}, KA {tire.KA:g}'
 
 
 def speeds_mph(points):
