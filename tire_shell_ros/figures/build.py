@@ -1,13 +1,36 @@
 """Compute, draw and write every figure plus one long-format CSV of every plotted series."""
 
 import csv
+import dataclasses
 import pathlib
 import time
 
 from tire_shell_ros.figures import series
+from tire_shell_ros.model.units import INCH_m, PSI_Pa
 
 CSV_NAME = 'series.csv'
 FORMATS = ('png', 'svg', 'pdf')
+# The constants a figure's note names when a constant set changes them: (attribute, symbol,
+# factor SI -> shown unit, format).
+NOTED_CONSTANTS = (('thickness_m', 'h', 1.0 / INCH_m, '{:.3f} in'),
+                   ('youngs_modulus_Pa', 'E', 1.0 / PSI_Pa, '{:.0f} psi'),
+                   ('structural_radius_m', 'a', 1.0 / INCH_m, '{:.3f} in'),
+                   ('structural_g', 'g', 1.0, '{:.3f}'))
+
+
+def constants_note(label, tires, reference):
+    """
+    Say which constants of ``tires`` differ from ``reference`` (same order), for a note line.
+
+    Returns e.g. ``'report fit: E = 1805 psi, g = 0.382'``; only ``label`` if none differs.
+    """
+    changed = []
+    for attribute, symbol, factor, shown in NOTED_CONSTANTS:
+        values = {getattr(t, attribute) for t in tires}
+        before = {getattr(t, attribute) for t in reference}
+        if values != before and len(values) == 1:
+            changed.append(f'{symbol} = {shown.format(values.pop() * factor)}')
+    return f'{label}: {", ".join(changed)}' if changed else label
 
 
 def write_csv(figures, path):
@@ -23,7 +46,7 @@ def write_csv(figures, path):
 
 
 def write_figures(out_dir, tires, *, points=series.DEFAULT_POINTS, fmt='png', dpi=None,
-                  progress=None):
+                  progress=None, tick=None, note=''):
     """
     Write every figure as ``<key>.<fmt>`` and ``series.csv`` into ``out_dir``.
 
@@ -42,6 +65,11 @@ def write_figures(out_dir, tires, *, points=series.DEFAULT_POINTS, fmt='png', dp
         Raster resolution; default ``render.DPI``.
     progress : callable, optional
         Called with one line of text per written file.
+    tick : callable, optional
+        Called as ``tick(done, total)`` after each written file (total: the images and the
+        CSV), for a progress bar.
+    note : str, optional
+        Appended to every figure's note line (e.g. which constant set drew it).
 
     Returns
     -------
@@ -57,18 +85,24 @@ def write_figures(out_dir, tires, *, points=series.DEFAULT_POINTS, fmt='png', dp
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda _text: None)
     started = time.perf_counter()
+    count = tick or (lambda _done, _total: None)
     figures = series.all_figures(tires, points)
+    if note:
+        figures = [dataclasses.replace(data, note=f'{data.note}; {note}') for data in figures]
     say(f'computed {len(figures)} figures at {points} points in '
         f'{time.perf_counter() - started:.1f} s')
     written = []
+    total = len(figures) + 1
     for data in figures:
-        tick = time.perf_counter()
+        begun = time.perf_counter()
         path = render.render(data, out / f'{data.key}.{fmt}', dpi=dpi or render.DPI)
         written.append(path)
         say(f'wrote {path} (Fig. {data.number}, {len(data.series)} series, '
-            f'{time.perf_counter() - tick:.1f} s)')
+            f'{time.perf_counter() - begun:.1f} s)')
+        count(len(written), total)
     csv_path = out / CSV_NAME
     rows = write_csv(figures, csv_path)
     written.append(csv_path)
+    count(len(written), total)
     say(f'wrote {csv_path} ({rows} rows) in {time.perf_counter() - started:.1f} s total')
     return written

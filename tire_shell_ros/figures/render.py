@@ -14,6 +14,7 @@ FIGSIZE_IN = (7.6, 5.0)
 # Tire and quantity colors: colour-blind-safe pairs from matplotlib's tab10.
 COLORS = {
     'bias_ply_7.50x14': '#1f77b4', 'belted_7.50x14': '#d62728',
+    'bias_ply_7.50x14_report_fit': '#1f77b4', 'belted_7.50x14_report_fit': '#d62728',
     'd': '#2ca02c', 'b_A': '#9467bd', 'b_F/10': '#ff7f0e',
     '40 mph': '#1f77b4', '100 mph': '#d62728',
 }
