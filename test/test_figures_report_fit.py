@@ -63,12 +63,11 @@ def test_the_csv_is_the_fitted_model(run_once, fitted):
     assert printed.count('wrote ') == len(list(out.glob('*.png'))) + 1   # and the CSV
 
 
-def test_the_note_names_the_fitted_constants(fitted):
+def test_the_note_names_the_fitted_shell_constant(fitted):
     printed = [load_tire(base) for base in BASES]
-    note = build.constants_note('report-fit constants', list(fitted.values()), printed)
+    note = build.constants_note('report fit', list(fitted.values()), printed)
     E_psi = fitted[BASES[0]].youngs_modulus_Pa / PSI_Pa
-    assert note == (f'report-fit constants: E = {E_psi:.0f} psi, '
-                    f'g = {fitted[BASES[0]].structural_g:.3f}')
+    assert note == f'report fit: E = {E_psi:.0f} psi'
     assert build.constants_note('printed', printed, printed) == 'printed'
 
 

@@ -12,7 +12,7 @@ CONSTANT_SETS = {
     'printed': REPORT_TIRES,
     'report_fit': tuple(name + series.REPORT_FIT_SUFFIX for name in REPORT_TIRES),
 }
-SET_LABELS = {'report_fit': 'report-fit constants'}
+SET_LABELS = {'report_fit': 'report fit'}
 
 
 def add_arguments(parser):

@@ -10,19 +10,18 @@ from tire_shell_ros.model.units import INCH_m, PSI_Pa
 
 CSV_NAME = 'series.csv'
 FORMATS = ('png', 'svg', 'pdf')
-# The constants a figure's note names when a constant set changes them: (attribute, symbol,
-# factor SI -> shown unit, format).
+# The shell constants a figure's note names when a constant set changes them (the loss law's
+# own coefficient is in every note already): (attribute, symbol, factor SI -> unit, format).
 NOTED_CONSTANTS = (('thickness_m', 'h', 1.0 / INCH_m, '{:.3f} in'),
                    ('youngs_modulus_Pa', 'E', 1.0 / PSI_Pa, '{:.0f} psi'),
-                   ('structural_radius_m', 'a', 1.0 / INCH_m, '{:.3f} in'),
-                   ('structural_g', 'g', 1.0, '{:.3f}'))
+                   ('structural_radius_m', 'a', 1.0 / INCH_m, '{:.3f} in'))
 
 
 def constants_note(label, tires, reference):
     """
     Say which constants of ``tires`` differ from ``reference`` (same order), for a note line.
 
-    Returns e.g. ``'report fit: E = 1805 psi, g = 0.382'``; only ``label`` if none differs.
+    Returns e.g. ``'report fit: E = 1805 psi'``; only ``label`` if none differs.
     """
     changed = []
     for attribute, symbol, factor, shown in NOTED_CONSTANTS:
