@@ -185,7 +185,10 @@ def markdown(report):
         '`config/observations/report.yaml`, with the rule that chose it); an inconsistency is '
         'the report against its own equations or its own stated choices, with the '
         'computation that shows it. Regenerate with `tire-shell claims -o docs/claims.md`; '
-        '`tire-shell claims --refit config` refits first (`claims.fits`).', '',
+        '`tire-shell claims --refit --config config -o docs/claims.md` refits first and '
+        'rewrites the fit record and the report-fit tires (`claims.fits`). The figures with '
+        'the report-fit constants: [figures/report_fit/](figures/report_fit/) '
+        '(`tire-shell figures --constants report_fit`).', '',
         f'Verdicts: {count_text}.', '',
         '## The constant sets', '',
         'The printed constants stay the default. The report fit frees one shell constant '
