@@ -3,10 +3,14 @@ Read and write tire YAML files (SI units) and turn them into ``model.Tire``.
 
 A tire file names every constant with its unit in the key; a missing field, a non-number, a
 value out of its physical range or an unknown key gets a ``TireFileError`` naming the file and
-the field. A tire file is data from anyone: it is read within ``TIRE_FILE_LIMIT_BYTES``,
-without YAML anchors or aliases and at most ``bounded_yaml.MAX_DEPTH`` levels deep
-(``bounded_yaml``), and values appear in messages only through ``quoting.quote``. It never
-names code to run (the safe loader's tags only).
+the field. Its ``loss`` section may name a loss law, ``law: NAME``, a shipped law or a plug-in
+registered under the entry-point group ``tire_shell_ros.loss_laws`` (``model.loss_registry``),
+followed by that law's own numbers; a name that is not registered, or looks like a module path,
+is refused, and the law validates its numbers. A tire file is data from anyone: it is read
+within ``TIRE_FILE_LIMIT_BYTES``, without YAML anchors or aliases and at most
+``bounded_yaml.MAX_DEPTH`` levels deep (``bounded_yaml``), and values appear in messages only
+through ``quoting.quote``. It never names code to run (the safe loader's tags only; a loss law
+by its registered name only).
 """
 
 import dataclasses
@@ -18,6 +22,8 @@ import yaml
 
 from tire_shell_ros import paths
 from tire_shell_ros.bounded_yaml import load_bounded_yaml, YamlRefused
+from tire_shell_ros.model import loss_registry
+from tire_shell_ros.model.loss_laws import LossLawError
 from tire_shell_ros.model.tire import Tire
 from tire_shell_ros.quoting import quote, quote_path
 
@@ -49,6 +55,8 @@ OPTIONAL = {
 }
 KNOWN_TOP = {'name', 'description', 'provenance', 'shell', 'foundation', 'loss',
              'inflation_pressure_Pa', 'validity'}
+# The loss section's key naming its law (the rest of the section: the law's numbers).
+LAW_KEY = 'law'
 
 
 class TireFileError(ValueError):
@@ -150,15 +158,52 @@ def tire_from_dict(document, source='<dict>'):
                     raise TireFileError(f'{source}: missing field {dotted}')
                 continue
             values[attr] = _number(source, dotted, node, low, high, inclusive)
+    law_keys = _loss_law(source, document.get('loss') or {}, values)
     for section in ('shell', 'foundation', 'loss', 'validity'):
         known = {k[1] for k in list(FIELDS) + list(OPTIONAL) if k[0] == section}
+        if section == 'loss':
+            known |= law_keys
         extra = set(document.get(section) or {}) - known
         if extra:
-            raise TireFileError(f'{source}: unknown field(s) in {section}: {_keys(extra)}')
+            hint = '' if section != 'loss' or law_keys else (
+                " (a loss law's own numbers follow its name, loss.law)")
+            raise TireFileError(f'{source}: unknown field(s) in {section}: {_keys(extra)}{hint}')
     if values['outer_radius_m'] <= values['structural_radius_m']:
         raise TireFileError(f'{source}: shell.outer_radius_m must exceed '
                             f'shell.structural_radius_m (a0 > a)')
-    return Tire(**values)
+    tire = Tire(**values)
+    if tire.loss_law:
+        try:
+            loss_registry.law_for(tire)
+        except LossLawError as exc:
+            raise TireFileError(f'{source}: loss.law {quote(tire.loss_law)}: {exc}') from None
+    return tire
+
+
+def _loss_law(source, loss, values):
+    """
+    Read ``loss.law`` and the law's own numbers into ``values``; return the keys they use.
+
+    The name is looked up among the registered laws only (never imported as a path); each of
+    the law's ``PARAMETERS`` must be a number in its range.
+    """
+    if LAW_KEY not in loss:
+        return set()
+    name = loss[LAW_KEY]
+    try:
+        cls = loss_registry.law_class(name)
+    except LossLawError as exc:
+        raise TireFileError(f'{source}: loss.law {quote(name)}: {exc}') from None
+    parameters = {}
+    for key, (low, high) in cls.PARAMETERS.items():
+        if loss.get(key) is None:
+            raise TireFileError(f'{source}: loss.law {quote(name)}: missing field loss.{key} '
+                                f"(the law's parameters: "
+                                f'{", ".join("loss." + k for k in cls.PARAMETERS)})')
+        parameters[key] = _number(source, f'loss.{key}', loss[key], low, high, True)
+    values['loss_law'] = name
+    values['loss_parameters'] = tuple(sorted(parameters.items()))
+    return {LAW_KEY} | set(cls.PARAMETERS)
 
 
 def tire_from_record(record, source='<record>'):
@@ -169,7 +214,9 @@ def tire_from_record(record, source='<record>'):
     too, and an outer radius of 0 in it made every lookup divide by zero.
     """
     names = [f.name for f in dataclasses.fields(Tire)]
-    if not isinstance(record, dict) or set(record) != set(names):
+    # A record from before loss laws were named (issue 15) lacks the last two.
+    older = set(names) - {'loss_law', 'loss_parameters'}
+    if not isinstance(record, dict) or set(record) not in (set(names), older):
         got = _keys(record) if isinstance(record, dict) else quote(record)
         raise TireFileError(f'{source}: a tire record has the entries {", ".join(names)}; '
                             f'got {got}')
@@ -179,6 +226,16 @@ def tire_from_record(record, source='<record>'):
         for key in key_path[:-1]:
             node = node.setdefault(key, {})
         node[key_path[-1]] = record[attr]
+    law = record.get('loss_law') or ''
+    pairs = record.get('loss_parameters') or ()
+    if not (isinstance(pairs, (list, tuple)) and all(
+            isinstance(p, (list, tuple)) and len(p) == 2 and isinstance(p[0], str)
+            for p in pairs)) or not isinstance(law, str) or (pairs and not law):
+        raise TireFileError(f'{source}: malformed loss law entries in a tire record: '
+                            f'{quote(law)}, {quote(pairs)}')
+    if law:
+        document['loss'][LAW_KEY] = law
+        document['loss'].update(dict(pairs))
     return tire_from_dict(document, source=source)
 
 
@@ -194,6 +251,9 @@ def tire_to_dict(tire, description='', provenance=''):
         for key in key_path[:-1]:
             node = node.setdefault(key, {})
         node[key_path[-1]] = float(getattr(tire, attr))
+    if tire.loss_law:
+        document['loss'][LAW_KEY] = tire.loss_law
+        document['loss'].update({key: float(value) for key, value in tire.loss_parameters})
     return document
 
 

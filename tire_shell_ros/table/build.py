@@ -14,6 +14,14 @@ Structural law (``lookup.SidedTable``): four parts, one per edge (forward, aft) 
 (inner, outer), each cut once, at that edge's own onset: ``[0, onset)`` no contact,
 ``[onset, H_max]`` sqrt from the onset; plus the two-sided ``rest`` part for Ω = 0 exactly.
 
+The builder knows no law by name: it asks the law (``model.loss_laws.LossLaw``). A ``kinked``
+law (|z̄|: structural, combined) gets the four side parts, any other one the viscous layout
+(with the virtual onset where the law is ``shape_proportional``, else from the onset), and a
+law that ``jumps_at_rest`` the ``rest`` part; onsets come from the law's ``axle_coefficient``.
+A kinked law with a z̄' term (combined) has edges that pass θ0 at different deflections fore
+and aft, with no closed form: its table's header says ``branch_rule: edge`` (each side from its
+inner part unless that edge lies beyond θ0, ``lookup.SidedTable``).
+
 Onsets come from the model's closed forms (Pθ(0±) is linear in cos θ0), kept unclamped so that
 their cubic interpolation in Ω stays exact where they cross H = 0; below 0 a patch segment's
 rows start at the onset itself (down to ``grid.ROWS_BELOW`` of the range), solved with
@@ -28,14 +36,11 @@ import time
 
 import numpy as np
 
-from tire_shell_ros.model import contact_patch, FIELD_UNITS, Flag, solve, STRUCTURAL, VISCOUS
-from tire_shell_ros.model.contact_patch import STRUCTURAL_INNER, STRUCTURAL_OUTER
+from tire_shell_ros.model import contact_patch, FIELD_UNITS, Flag, law_for, LossLawError, solve
 from tire_shell_ros.model.groups import dimensionless_groups
-from tire_shell_ros.model.solve import (
-    contact_onset_cos_theta0,
-    loss_coefficient,
-    virtual_onset_cos_theta0,
-)
+from tire_shell_ros.model.loss_laws import INNER, LossLaw, OUTER
+from tire_shell_ros.model.loss_registry import law_class
+from tire_shell_ros.model.solve import contact_onset_cos_theta0, virtual_onset_cos_theta0
 from tire_shell_ros.quoting import quote
 from tire_shell_ros.table.grid import (
     fill_empty_no_contact,
@@ -147,12 +152,30 @@ class GridSpec:
         def part(n_o, nodes):
             return n_o * self.n_pressure * (sum(nodes) * per_row + (len(nodes) + 1) * 8)
 
-        if loss_law == STRUCTURAL:
-            return 4 * part(self.n_omega, side) + part(2, both)
-        return part(self.n_omega, both)
+        # A name's class attributes say the layout (no tire needed).
+        law = loss_law if isinstance(loss_law, LossLaw) else _law_class(loss_law)
+        rest = part(2, both) if law.jumps_at_rest else 0
+        if law.kinked:
+            return 4 * part(self.n_omega, side) + rest
+        return part(self.n_omega, both) + rest
 
     def as_dict(self):
         return dataclasses.asdict(self)
+
+
+def _law(tire, loss_law):
+    """Return the ``LossLaw`` of a table (``TableError`` naming the law if there is none)."""
+    try:
+        return law_for(tire, loss_law)
+    except LossLawError as exc:
+        raise TableError(f'cannot build a table for tire {tire.name!r}: {exc}') from None
+
+
+def _law_class(name):
+    try:
+        return law_class(name)
+    except LossLawError as exc:
+        raise TableError(f'bad grid: {exc}') from None
 
 
 def _onset_raw(tire, omega, pressure, loss, side=+1):
@@ -160,12 +183,13 @@ def _onset_raw(tire, omega, pressure, loss, side=+1):
     Contact onset H [m] of one side, not clamped to H >= 0 (negative: contact at any H).
 
     Pθ(0±) is linear in cos θ0 (Eq. 22 with Eq. 24 at θ = 0); the model's closed form is for
-    the forward side, whose structural loss term g·KA·|z̄| adds to Pθ(0+). On the aft side it
-    subtracts, which is the same formula with the loss coefficient negated.
+    the forward side, where the law adds L·(1 - cos θ0) to Pθ(0+) (``axle_coefficient``: the
+    structural g·KA·|z̄|). On the aft side it subtracts: the same formula with L negated.
     """
+    law = law_for(tire, loss)
     groups = dimensionless_groups(tire, omega, pressure)
-    coeff = side * loss_coefficient(tire, loss, omega, groups['CWA'])
-    c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeff, loss)
+    coeffs = law.coefficients(omega, groups)
+    c_on = contact_onset_cos_theta0(tire, groups['WA'], groups['PA'], coeffs, law, side=side)
     return tire.outer_radius_m * (1.0 - c_on)
 
 
@@ -184,10 +208,22 @@ def _bisect(predicate, lo, hi, steps):
     return lo, hi
 
 
-def _origin_raw(tire, omega, pressure):
-    """Viscous law: the virtual onset H_v [m] below H_c, origin of the patch's sqrt coordinate."""
+def _origin_raw(tire, omega, pressure, law, raw):
+    """
+    Return the virtual onset H_v [m] below H_c, origin of the patch's sqrt coordinate.
+
+    A ``shape_proportional`` law's (the viscous law's), from the law; a law that
+    ``jumps_at_rest`` has no loss in its rest part, where the viscous formula at Ω = 0
+    (CWA = 0) holds; any other law's patch starts at its onset ``raw``.
+    """
     groups = dimensionless_groups(tire, omega, pressure)
-    c_v = virtual_onset_cos_theta0(tire, groups['WA'], groups['PA'], groups['CWA'])
+    if law.shape_proportional:
+        c_v = virtual_onset_cos_theta0(tire, groups['WA'], groups['PA'],
+                                       law.coefficients(omega, groups), law)
+    elif law.jumps_at_rest:
+        c_v = virtual_onset_cos_theta0(tire, groups['WA'], groups['PA'], groups['CWA'])
+    else:
+        return raw
     return tire.outer_radius_m * (1.0 - c_v)
 
 
@@ -231,16 +267,31 @@ def _two_sided_limits(tire, omega, pressure, loss, h_max, solve_fn):
     raw, above, below = _verified_onset(_onset_raw(tire, omega, pressure, loss), h_max, guard,
                                         contact)
     zero, full_max = np.zeros(raw.shape), np.full(raw.shape, h_max)
-    origin = np.minimum(_origin_raw(tire, omega, pressure), raw)
+    origin = np.minimum(_origin_raw(tire, omega, pressure, loss, raw), raw)
     boundaries = np.stack([zero, raw, origin, full_max], axis=-1)
     lower = np.stack([zero, above, above], axis=-1)
     upper = np.stack([below, above, full_max], axis=-1)
     return boundaries, lower, upper
 
 
-def _side_limits(tire, omega, pressure, side, branch, h_max, solve_fn):
+def _side_law(law, branch):
     """
-    Structural law, one side on one branch: boundaries [0, onset, H_max] per node.
+    Return the law a side part solves: the branch (``kink_rule`` 'edge': the whole law outside).
+
+    Where the combined law's edge lies beyond θ0 its patch pressure is the inner branch's up to
+    θ0 and the outer branch's after it; the outer branch alone (+z̄ from θ = 0) loses the
+    contact at the axle that the viscous tilt keeps at low speed. The whole law is right there
+    (and equal to the inner branch where its edge is inside θ0). Its onset: at H >= 0 the
+    inner branch's (z̄ < 0 at the axle), below 0 the outer one's (z̄ > 0 there).
+    """
+    if branch == OUTER and law.kink_rule == 'edge':
+        return law
+    return law.branch(branch)
+
+
+def _side_limits(tire, law, omega, pressure, side, branch, h_max, solve_fn):
+    """
+    Kinked law, one side on one branch: boundaries [0, onset, H_max] per node.
 
     Pθ(0±) = N - cos θ0·(8 + KA) ± g·KA·|cos θ0 - 1|: on the inner branch the forward side
     opens at the model's closed form with +g·KA and the aft side with -g·KA; the outer branch
@@ -248,14 +299,18 @@ def _side_limits(tire, omega, pressure, side, branch, h_max, solve_fn):
     """
     guard = ONSET_GUARD * tire.outer_radius_m
     edge = 'theta_fwd' if side > 0 else 'theta_aft'
-    sign = side if branch == STRUCTURAL_INNER else -side
+    branch_law = _side_law(law, branch)
+    sign = side if branch == INNER else -side
 
     def contact(h):
-        sol = solve_fn(tire, omega, h, pressure, loss=branch, below_flat=True)
+        sol = solve_fn(tire, omega, h, pressure, loss=branch_law, below_flat=True)
         return np.asarray(getattr(sol, edge)) > 0.0
 
-    raw, above, below = _verified_onset(
-        _onset_raw(tire, omega, pressure, STRUCTURAL, side=sign), h_max, guard, contact)
+    raw = _onset_raw(tire, omega, pressure, law, side=sign)
+    if branch_law is law:
+        inner = _onset_raw(tire, omega, pressure, law, side=side)
+        raw = np.where(inner >= 0.0, inner, raw)
+    raw, above, below = _verified_onset(raw, h_max, guard, contact)
     zero, full_max = np.zeros(raw.shape), np.full(raw.shape, h_max)
     boundaries = np.stack([zero, raw, full_max], axis=-1)
     lower = np.stack([zero, above], axis=-1)
@@ -311,22 +366,26 @@ SIDE_FIELDS = {+1: ('theta_fwd', 'x_fwd_m', 'shear_fwd_N'),
                -1: ('theta_aft', 'x_aft_m', 'shear_aft_N')}
 
 
-def _build_side_part(tire, side, branch, omega_nodes, omega_eval, pressure_nodes, spec, h_max,
-                     solve_fn):
+def _build_side_part(tire, law, side, branch, omega_nodes, omega_eval, pressure_nodes, spec,
+                     h_max, solve_fn):
     """
-    One side's edge on one branch of the structural law, and what follows from it alone.
+    One side's edge on one branch of a kinked law, and what follows from it alone.
 
     Rows hold that side's edge, x and shear, its own share of Eq. 53 (load p0·a·b_w·θ, moment
     ±p0·a²·b_w·θ²/2, drag = moment/axle height), the maximum contact pressure and every field
     that does not depend on the patch; NO_CONTACT and EDGE_NOT_FOUND refer to this side.
-    The maximum pressure is Pθ(0+) of the inner branch wherever there is contact (the peak is
-    at the axle, the forward side's value there exceeding the aft's by 2·g·KA·(1 - cos θ0)).
+    The maximum pressure: for a law whose peak is at the axle (``peak_at_axle``, structural)
+    Pθ(0+) of the inner branch wherever there is contact (the forward side's value there
+    exceeding the aft's by 2·g·KA·(1 - cos θ0)); else the forward side's maximum of Pθ up to
+    its edge, on the whole law as ``solve`` takes it (the law's terms raise Pθ ahead of the
+    axle and lower it behind, so the forward side holds the peak).
     """
     o, p = np.broadcast_arrays(omega_eval[:, None], pressure_nodes[None, :])
-    boundaries, lower, upper = _side_limits(tire, o, p, side, branch, h_max, solve_fn)
+    boundaries, lower, upper = _side_limits(tire, law, o, p, side, branch, h_max, solve_fn)
     _names, nodes, maps, _bounds = segment_layout('side', spec)
-    H, t_nom, t_eval, sol = _solve_rows(tire, branch, omega_eval, pressure_nodes, boundaries,
-                                        lower, upper, nodes, maps, solve_fn)
+    H, t_nom, t_eval, sol = _solve_rows(tire, _side_law(law, branch), omega_eval,
+                                        pressure_nodes, boundaries, lower, upper, nodes, maps,
+                                        solve_fn)
     fields = {f: np.array(getattr(sol, f), dtype=float) for f in STORED_FIELDS}
     for name in SIDE_FIELDS[-side]:
         fields[name] = np.zeros(H.shape)
@@ -340,10 +399,15 @@ def _build_side_part(tire, side, branch, omega_nodes, omega_eval, pressure_nodes
     groups = dimensionless_groups(tire, o[..., None], p0)
     WA, PA = np.broadcast_arrays(groups['WA'], groups['PA'], H)[:2]
     KA = np.full(H.shape, float(tire.KA))
-    coeff = loss_coefficient(tire, STRUCTURAL, o[..., None], groups['CWA'])
-    peak = contact_patch.side_pressure(np.zeros(H.shape), 1.0, cos0, WA, KA,
-                                       contact_patch.static_offset(WA, KA, PA), coeff,
-                                       contact_patch.STRUCTURAL_INNER)
+    coeff = tuple(np.broadcast_to(c, H.shape) for c in law.coefficients(
+        np.broadcast_to(o[..., None], H.shape), groups))
+    offset = contact_patch.static_offset(WA, KA, PA)
+    if law.peak_at_axle:
+        peak = contact_patch.side_pressure(np.zeros(H.shape), 1.0, cos0, WA, KA, offset, coeff,
+                                           law.branch(INNER))
+    else:
+        peak = contact_patch.max_side_pressure(fields['theta_fwd'], 1.0, cos0, WA, KA, offset,
+                                               coeff, law)
     fields['max_pressure_Pa'] = np.where(theta > 0.0,
                                          p0 + tire.shell_pressure_scale_Pa * peak, 0.0)
     values = np.stack([fields[f] for f in STORED_FIELDS], axis=-1)
@@ -355,12 +419,12 @@ def _build_side_part(tire, side, branch, omega_nodes, omega_eval, pressure_nodes
     return part, int(H.size)
 
 
-# Structural parts: (name, side, branch).
-SIDE_PARTS = (('fwd_inner', +1, STRUCTURAL_INNER), ('aft_inner', -1, STRUCTURAL_INNER),
-              ('fwd_outer', +1, STRUCTURAL_OUTER), ('aft_outer', -1, STRUCTURAL_OUTER))
+# A kinked law's parts: (name, side, branch).
+SIDE_PARTS = (('fwd_inner', +1, INNER), ('aft_inner', -1, INNER), ('fwd_outer', +1, OUTER),
+              ('aft_outer', -1, OUTER))
 
 
-def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=solve):
+def build_table(tire, loss_law=None, spec=None, *, progress=None, solve_fn=solve):
     """
     Solve the model on the grid and return a ``TireTable`` (not yet saved).
 
@@ -368,8 +432,9 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
     ----------
     tire : tire_shell_ros.model.Tire
         The tire.
-    loss_law : {'viscous', 'structural'}
-        Loss law passed to ``solve``.
+    loss_law : str or LossLaw, optional
+        Loss law passed to ``solve`` (a shipped or registered name); default the tire file's
+        (viscous when it names none). ``TableError`` names a law that cannot be used.
     spec : GridSpec, optional
         Node placement; default ``GridSpec()``.
     progress : callable, optional
@@ -378,10 +443,9 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
         The solver, ``model.solve`` (a stand-in only for tests of the builder itself).
 
     """
-    if loss_law not in (VISCOUS, STRUCTURAL):
-        raise TableError(f"loss_law must be 'viscous' or 'structural', not {loss_law!r}")
+    law = _law(tire, loss_law)
     spec = spec or GridSpec()
-    spec.validate(loss_law)
+    spec.validate(law)
     say = progress or (lambda _msg: None)
     start = time.perf_counter()
     a0 = tire.outer_radius_m
@@ -389,25 +453,27 @@ def build_table(tire, loss_law=VISCOUS, spec=None, *, progress=None, solve_fn=so
     omega_nodes = uniform_axis(0.0, spec.speed_max_mps / a0, spec.n_omega)
     pressure_nodes = uniform_axis(spec.pressure_min_Pa, spec.pressure_max_Pa, spec.n_pressure)
     say(f'solving {spec.n_omega} x {spec.n_pressure} (Ω, p0) nodes for the contact onsets')
-    if loss_law == VISCOUS:
-        rolling, count = _build_part(tire, loss_law, omega_nodes, omega_nodes, pressure_nodes,
+    omega_eval = omega_nodes.copy()
+    if law.jumps_at_rest:
+        omega_eval[0] = REST_LIMIT_OMEGA
+    if not law.kinked:
+        rolling, count = _build_part(tire, law, omega_nodes, omega_eval, pressure_nodes,
                                      spec, h_max, solve_fn)
         parts = {'rolling': rolling}
     else:
-        omega_eval = omega_nodes.copy()
-        omega_eval[0] = REST_LIMIT_OMEGA
         parts, count = {}, 0
         for name, side, branch in SIDE_PARTS:
-            parts[name], n = _build_side_part(tire, side, branch, omega_nodes, omega_eval,
+            parts[name], n = _build_side_part(tire, law, side, branch, omega_nodes, omega_eval,
                                               pressure_nodes, spec, h_max, solve_fn)
             count += n
+    if law.jumps_at_rest:
         rest_nodes = np.zeros(2)
-        parts['rest'], n = _build_part(tire, loss_law, rest_nodes, rest_nodes, pressure_nodes,
+        parts['rest'], n = _build_part(tire, law, rest_nodes, rest_nodes, pressure_nodes,
                                        spec, h_max, solve_fn)
         count += n
     say(f'solved {count} grid nodes ({time.perf_counter() - start:.2f} s)')
     elapsed = time.perf_counter() - start
-    header = make_header(tire, loss_law, spec, parts, model_version(), elapsed, count)
+    header = make_header(tire, law, spec, parts, model_version(), elapsed, count)
     return make_table(header, tire, parts)
 
 
@@ -426,13 +492,18 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
             'segments': [{'name': n, 'map': m, 'nodes': k}
                          for n, m, k in zip(names, part.segment_maps, part.segment_nodes)],
             'boundaries': list(bounds)}
+    law = loss_law
+    extra = {'loss': law.describe()}
+    if law.kinked and law.kink_rule == 'edge':
+        extra['branch_rule'] = 'edge'
     return {
         'format': FORMAT_NAME,
         'format_version': FORMAT_VERSION,
         'model_version': version,
         'created_utc': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
         'tire': tire.as_dict(),
-        'loss_law': loss_law,
+        'loss_law': law.name,
+        **extra,
         'fields': list(STORED_FIELDS),
         'pressure_scaled_fields': list(PRESSURE_SCALED),
         'exact_fields': list(EXACT_FIELDS),
@@ -447,7 +518,8 @@ def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count)
         },
         'parts': sorted(parts),
         'part_layouts': layouts,
-        'side_parts': {n: {'side': 'forward' if sd > 0 else 'aft', 'branch': b}
+        'side_parts': {n: {'side': 'forward' if sd > 0 else 'aft',
+                           'branch': _side_law(law, b).label}
                        for n, sd, b in SIDE_PARTS if n in parts},
         'rest_limit_omega_rad_s': REST_LIMIT_OMEGA if 'rest' in parts else None,
         'interpolation': 'trilinear in (omega, segment coordinate t, pressure); boundaries '

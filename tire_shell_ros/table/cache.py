@@ -3,9 +3,10 @@ The default table of a tire: built on first use, cached, loaded from the cache a
 
 Cache files live in ``paths.cache_dir()`` (``$TIRE_SHELL_CACHE``, else
 ``$XDG_CACHE_HOME/tire_shell_ros``, else ``~/.cache/tire_shell_ros``), named
-``<tire>-<loss>-<key>.npz`` where the key hashes the tire constants, the loss law, the model
-version, the grid spec and the file format version: a changed tire, model or grid never reuses
-a stale entry. A cache entry that fails validation is rebuilt with a warning.
+``<tire>-<loss>-<key>.npz`` where the key hashes the tire constants (with its tire file's loss
+law and that law's parameters), the loss law and its parameters, the model version, the grid
+spec and the file format version: a changed tire, law, model or grid never reuses a stale
+entry. A cache entry that fails validation is rebuilt with a warning.
 """
 
 import hashlib
@@ -15,7 +16,7 @@ import re
 import warnings
 
 from tire_shell_ros import paths
-from tire_shell_ros.model import Tire
+from tire_shell_ros.model import law_for, LossLawError, Tire
 from tire_shell_ros.quoting import quote_path
 from tire_shell_ros.table.build import build_table, GridSpec
 from tire_shell_ros.table.lookup import load_table
@@ -33,19 +34,31 @@ def _resolve_tire(tire_name_or_path):
         raise TableError(str(exc)) from None
 
 
+def _law_name(tire, loss_law):
+    """Return the name of the law that runs (``loss_law``, else the tire file's), validated."""
+    try:
+        return law_for(tire, loss_law)
+    except LossLawError as exc:
+        raise TableError(f'tire {tire.name!r}: {exc}') from None
+
+
 def cache_key(tire, loss_law, spec):
     """Hash of everything a cached table depends on (16 hex digits)."""
-    document = {'tire': tire.as_dict(), 'loss_law': loss_law, 'model': model_version(),
+    law = _law_name(tire, loss_law)
+    document = {'tire': tire.as_dict(), 'loss_law': law.name, 'model': model_version(),
                 'grid': spec.as_dict(), 'format': FORMAT_VERSION}
+    if law.parameters:
+        document['loss_parameters'] = law.describe()['parameters']
     text = json.dumps(document, sort_keys=True, separators=(',', ':'))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def cache_path(tire_name_or_path, loss_law='viscous', spec=None):
-    """Where the default table of this tire and loss law is (or will be) cached."""
+def cache_path(tire_name_or_path, loss_law=None, spec=None):
+    """Where the default table of this tire and loss law (default the tire's) is cached."""
     tire = _resolve_tire(tire_name_or_path)
     spec = spec or GridSpec()
     safe = re.sub(r'[^A-Za-z0-9._-]+', '_', tire.name) or 'tire'
+    loss_law = _law_name(tire, loss_law).name
     key = cache_key(tire, loss_law, spec)
     try:
         directory = paths.cache_dir()
@@ -55,7 +68,7 @@ def cache_path(tire_name_or_path, loss_law='viscous', spec=None):
     return pathlib.Path(directory) / f'{safe}-{loss_law}-{key}.npz'
 
 
-def default_table(tire_name_or_path, loss_law='viscous', *, spec=None, progress=None):
+def default_table(tire_name_or_path, loss_law=None, *, spec=None, progress=None):
     """
     Return the default table of a tire, building and caching it on first use.
 
@@ -63,8 +76,8 @@ def default_table(tire_name_or_path, loss_law='viscous', *, spec=None, progress=
     ----------
     tire_name_or_path : str, pathlib.Path or Tire
         Shipped tire name (``bias_ply_7.50x14``), YAML path or a ``Tire``.
-    loss_law : {'viscous', 'structural'}
-        Loss law.
+    loss_law : str, optional
+        Loss law: a shipped or registered name; default the tire file's (viscous if none).
     spec : GridSpec, optional
         Grid; default ``GridSpec()``.
     progress : callable, optional
@@ -73,6 +86,7 @@ def default_table(tire_name_or_path, loss_law='viscous', *, spec=None, progress=
     """
     tire = _resolve_tire(tire_name_or_path)
     spec = spec or GridSpec()
+    loss_law = _law_name(tire, loss_law).name
     try:
         path = cache_path(tire, loss_law, spec)
     except TableError as exc:  # no usable cache: still a working (uncached) table

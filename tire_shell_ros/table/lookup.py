@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from tire_shell_ros.model import Flag, SOLUTION_FIELDS, Tire
 from tire_shell_ros.model.groups import dimensionless_groups
 from tire_shell_ros.model.solve import structural_kink_cos_theta0
-from tire_shell_ros.table import inverse_kernel, kernels, point_kernel, table_file
+from tire_shell_ros.table import bisection, inverse_kernel, kernels, point_kernel, table_file
 from tire_shell_ros.table.grid import CHUNK, GridPart
 
 # The first boundary above the no-contact segment: the forward contact onset.
@@ -71,6 +71,8 @@ class TireTable:
         self._scaled_index = np.nonzero(self._scaled)[0]
         self._scaled_list = self._scaled_index.tolist()
         self._nan_row = np.full(len(self.fields), np.nan)
+        # False: the compiled one-point lookup and inverse do not serve this table.
+        self.compiled = True
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], *, tire: Tire | None = None,
@@ -364,7 +366,7 @@ class TireTable:
         """
         if pressure_Pa is None:
             pressure_Pa = self.tire.inflation_pressure_Pa
-        if inverse_kernel.SOLVE_ONE is None:
+        if inverse_kernel.SOLVE_ONE is None or not self.compiled:
             return self._deflection_for_load_bisection(load_N, omega_rad_s, pressure_Pa,
                                                        return_flags=return_flags,
                                                        iterations=iterations)
@@ -420,40 +422,8 @@ class TireTable:
         checked against: ``iterations`` steps halve the bracket from the onset to the largest
         deflection (48: ~1e-16 m); the upper end is returned.
         """
-        if pressure_Pa is None:
-            pressure_Pa = self.tire.inflation_pressure_Pa
-        load, om, p = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                            for x in (load_N, omega_rad_s, pressure_Pa)))
-        shape = load.shape
-        load = load.ravel()
-        oc, _hc, pc, flags, invalid, _shape, _raw = self._clamp_arrays(om, 0.0, p)
-        invalid |= ~np.isfinite(load)
-        flags = np.where(invalid, _INVALID, flags & ~_OUT)
-        flags |= np.where(~invalid & ((oc != np.abs(om.ravel())) | (pc != p.ravel())), _OUT, 0)
-        h_max = self.rolling.h_max
-        lo = np.minimum(self._onset(oc, pc), h_max)
-        hi = np.full(lo.shape, h_max)
-        load_lo = self._load_at(oc, lo, pc)
-        load_hi = self._load_at(oc, hi, pc)
-        below = load <= load_lo
-        above = load > load_hi
-        work = np.nonzero(~(below | above | invalid))[0]
-        if work.size:
-            a, b = lo[work], hi[work]
-            o_w, p_w, target = oc[work], pc[work], load[work]
-            for _ in range(iterations):
-                mid = 0.5 * (a + b)
-                up = self._load_at(o_w, mid, p_w) < target
-                a = np.where(up, mid, a)
-                b = np.where(up, b, mid)
-            lo[work] = b
-        result = np.where(above, hi, lo)
-        flags |= np.where(~invalid & (load <= 0.0), _NO_CONTACT, 0)
-        flags |= np.where(~invalid & ((below & (load > 0.0)) | above), _OUT, 0)
-        result = np.where(invalid, np.nan, result).reshape(shape)
-        if return_flags:
-            return result, flags.reshape(shape)
-        return result
+        return bisection.deflection_for_load(self, load_N, omega_rad_s, pressure_Pa,
+                                             return_flags=return_flags, iterations=iterations)
 
     def describe(self) -> str:
         """One-paragraph summary: tire, loss law, axes and node counts."""
@@ -490,7 +460,10 @@ class SidedTable(TireTable):
     from its inner part at H >= H_k and its outer part below (H_k in closed form at the query),
     then adds the sides' shares of Eq. 53 (load, moment, drag) and takes everything else from
     the forward part. At Ω = 0 exactly the structural law has no loss: the two-sided ``rest``
-    part answers, as in ``TireTable``.
+    part answers, as in ``TireTable``. The combined law's edges pass θ0 apart, with no closed
+    form (header ``branch_rule: edge``): a side is then the outer part's where the inner part's
+    edge lies beyond θ0 (the two branches agree up to θ0); its scalar lookup and inverse run in
+    numpy (``lookup_values_stepwise``, the bisection), the compiled ones knowing H_k only.
 
     Same interface as ``TireTable``; ``rolling`` is the ``fwd_inner`` part (its axes, and its
     onset boundary is where the patch appears) and ``parts`` holds all five.
@@ -510,6 +483,18 @@ class SidedTable(TireTable):
         unit = dimensionless_groups(tire, 1.0, 1.0)
         self._wa_per_omega2, self._pa_per_pa = float(unit['WA']), float(unit['PA'])
         self._ka = float(tire.KA)
+        self._edges = (self.fields.index('theta_fwd'), self.fields.index('theta_aft'))
+        # The compiled point and inverse know the closed-form kink only.
+        self.edge_rule = header.get('branch_rule') == 'edge'
+        self.compiled = not self.edge_rule
+
+    def _outer_sides(self, o, h, p, fwd, aft):
+        """Where each side takes its outer part, given the inner parts' rows (fwd, aft)."""
+        if not self.edge_rule:
+            below = h < self.kink_deflection(o, p)
+            return below, below
+        theta0 = np.arccos(np.clip(1.0 - h / self.a0, -1.0, 1.0))
+        return fwd[..., self._edges[0]] > theta0, aft[..., self._edges[1]] > theta0
 
     def kink_deflection(self, omega: float | NDArray[np.float64],
                         pressure: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
@@ -524,11 +509,13 @@ class SidedTable(TireTable):
         # below it again through the outer ones.
         fwd, f_cell = self._evaluate(self.parts['fwd_inner'], o, h, p)
         aft, a_cell = self._evaluate(self.parts['aft_inner'], o, h, p)
-        index = np.nonzero(h < self.kink_deflection(o, p))[0]
-        if index.size:
-            o_, h_, p_ = o[index], h[index], p[index]
-            fwd[index], f_cell[index] = self._evaluate(self.parts['fwd_outer'], o_, h_, p_)
-            aft[index], a_cell[index] = self._evaluate(self.parts['aft_outer'], o_, h_, p_)
+        outer = self._outer_sides(o, h, p, fwd, aft)
+        for name, rows, cells, where in zip(('fwd_outer', 'aft_outer'), (fwd, aft),
+                                            (f_cell, a_cell), outer):
+            index = np.nonzero(where)[0]
+            if index.size:
+                rows[index], cells[index] = self._evaluate(self.parts[name], o[index],
+                                                           h[index], p[index])
         fwd[:, self._aft] = aft[:, self._aft]
         fwd[:, self._summed] += aft[:, self._summed]
         # NO_CONTACT only where neither side has a patch; every other flag from either side.
@@ -539,9 +526,14 @@ class SidedTable(TireTable):
         """Return both sides' parts at one clamped, valid point, combined as in a batch."""
         if part is self.rest:
             return self._point(part, omega, deflection, pressure)
-        branch = 'outer' if deflection < self.kink_deflection(omega, pressure) else 'inner'
-        fwd, f_cell = self._point(self.parts[f'fwd_{branch}'], omega, deflection, pressure)
-        aft, a_cell = self._point(self.parts[f'aft_{branch}'], omega, deflection, pressure)
+        point = (omega, deflection, pressure)
+        fwd, f_cell = self._point(self.parts['fwd_inner'], *point)
+        aft, a_cell = self._point(self.parts['aft_inner'], *point)
+        outer_f, outer_a = self._outer_sides(omega, deflection, pressure, fwd, aft)
+        if outer_f:
+            fwd, f_cell = self._point(self.parts['fwd_outer'], *point)
+        if outer_a:
+            aft, a_cell = self._point(self.parts['aft_outer'], *point)
         row = fwd
         row[self._aft] = aft[self._aft]
         row[self._summed] += aft[self._summed]

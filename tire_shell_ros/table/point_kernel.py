@@ -273,7 +273,7 @@ def lookup_values(table, omega_rad_s, deflection_m, pressure_Pa):
     """
     packed = table.__dict__.get('_point_arguments')
     if packed is None:
-        if VALUES_KERNEL is None:
+        if VALUES_KERNEL is None or not table.compiled:
             return lookup_values_stepwise(table, omega_rad_s, deflection_m, pressure_Pa)
         # Two threads may both pack; either result serves.
         packed = table._point_arguments = _pack_table(table)

@@ -31,7 +31,8 @@ import tempfile
 
 import numpy as np
 
-from tire_shell_ros.model import LOSS_LAWS
+from tire_shell_ros.model import LossLawError
+from tire_shell_ros.model.loss_registry import law_class
 from tire_shell_ros.quoting import quote, quote_path
 from tire_shell_ros.table.grid import GridPart, SEGMENT_MAPS
 from tire_shell_ros.table.npz_reader import NpzReader, shape_text
@@ -50,8 +51,10 @@ from tire_shell_ros.table.schema import (
 from tire_shell_ros.tire_file import tire_from_record, TireFileError
 
 ARRAYS = ('omega_nodes', 'pressure_nodes', 'boundaries', 'values', 'flags')
-# The part sets a table may have: viscous, and structural (one per edge and branch, and rest).
-PART_SETS = (['rolling'], ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer', 'rest'])
+# The part sets a table may have: viscous, and structural (one per edge and branch, and rest);
+# a plug-in law's table may also be rolling with rest, or sided without rest.
+PART_SETS = (['rolling'], ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer', 'rest'],
+             ['rest', 'rolling'], ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer'])
 _DTYPES = {'omega_nodes': '<f8', 'pressure_nodes': '<f8', 'boundaries': '<f8', 'values': '<f8',
            'flags': '<i8'}
 
@@ -173,13 +176,21 @@ def _check_header(path, header):
     if not isinstance(header['sha256'], str):
         raise TableError(f'{shown}: table header has a malformed sha256 {quote(header["sha256"])}')
     law = header['loss_law']
-    if law not in LOSS_LAWS:
-        raise TableError(f'{shown}: table header has an unknown loss law {quote(law)} (expected '
-                         f'one of {", ".join(LOSS_LAWS)})')
-    expected = PART_SETS[0] if law == 'viscous' else PART_SETS[1]
-    if not _is_text_list(header['parts']) or sorted(header['parts']) != expected:
+    try:
+        cls = law_class(law)
+    except LossLawError as exc:
+        raise TableError(f'{shown}: table header has an unknown loss law {quote(law)}: '
+                         f'{exc}') from None
+    # The law says its layout (a table of a plug-in law is read where the plug-in is
+    # installed, as it was built).
+    expected = [PART_SETS[{(False, False): 0, (True, True): 1, (False, True): 2,
+                           (True, False): 3}[(bool(cls.kinked), bool(cls.jumps_at_rest))]]]
+    if not _is_text_list(header['parts']) or sorted(header['parts']) not in expected:
         raise TableError(f'{shown}: unknown table parts {quote(header["parts"])} for the '
-                         f'{law!r} loss law (expected {expected})')
+                         f'{law!r} loss law (expected {" or ".join(map(str, expected))})')
+    rule = header.get('branch_rule', 'closed_form')
+    if rule not in ('closed_form', 'edge'):
+        raise TableError(f'{shown}: table header has an unknown branch_rule {quote(rule)}')
 
 
 def _segments(path, name, header):
