@@ -62,7 +62,8 @@ def cluster(tmp_path_factory):
     scheduler_file = root / 'scheduler.json'
     log = open(root / 'cluster.log', 'wb')
     processes = [start([DASK, 'scheduler', '--host', '127.0.0.1', '--port', '0',
-                        '--no-dashboard', '--scheduler-file', scheduler_file], log)]
+                        '--no-dashboard', '--dashboard-address', '127.0.0.1:0',
+                        '--scheduler-file', scheduler_file], log)]
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
         while not scheduler_file.exists() or not scheduler_file.read_text().strip():

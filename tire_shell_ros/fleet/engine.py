@@ -165,7 +165,7 @@ def open_engine(workers=1, scheduler=None, *, connect_timeout_s=CONNECT_TIMEOUT_
         return _connect(scheduler, connect_timeout_s)
     if workers <= 1:
         return InProcess(note)
-    return _local_cluster(workers)
+    return local_cluster(workers)
 
 
 def _connect(address, timeout_s):
@@ -186,12 +186,25 @@ def _connect(address, timeout_s):
     return DaskEngine(client, 'scheduler')
 
 
-def _local_cluster(workers):
+def local_cluster(workers):
+    """
+    Start a local cluster of ``workers`` processes (one thread each) on 127.0.0.1.
+
+    Raises
+    ------
+    EngineError
+        If it does not start.
+
+    """
     from distributed import Client, LocalCluster
 
     try:
+        # No dashboard; the scheduler's HTTP server (health and metrics routes, always on)
+        # on a free port of 127.0.0.1, not on 8787 where another cluster may be.
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                host='127.0.0.1', scheduler_port=0, dashboard_address=None,
+                               scheduler_kwargs={'dashboard': False,
+                                                 'dashboard_address': '127.0.0.1:0'},
                                silence_logs=logging.ERROR)
     except Exception as exc:    # whatever stopped it, the run cannot start
         raise EngineError(f'cannot start a local Dask cluster of {workers} workers: '
