@@ -9,8 +9,9 @@
     # Lookup table file (.npz from `tire-shell build-table`). Empty: build the default table of
     # `tire` + `loss_law` once and cache it (~/.cache/tire_shell_ros, $TIRE_SHELL_CACHE).
     table_path: ''
-    # Shell damping law: viscous | structural.
-    loss_law: 'viscous'
+    # Shell damping law: empty, the tire file's loss.law (viscous if it names none); else
+    # viscous | structural | combined | an installed plug-in's name (docs/loss_laws.md).
+    loss_law: ''
     # Inflation pressure p0 [Pa], used while no fresh inflation_pressure message; 0.0: the
     # tire file's own (the shipped tires: 24 psi). `tire-shell process --pressure` alike.
     inflation_pressure: 0.0

@@ -27,6 +27,7 @@ EXPECTED = (
     'fig08_max_pressure_viscous', 'fig09_pressure_viscous', 'fig10_waves_viscous',
     'fig11_patch_structural', 'fig12_load_structural', 'fig13_drag_structural',
     'fig14_max_pressure_structural', 'fig15_pressure_structural', 'fig16_standing_wave',
+    'fig17_drag_loss_laws',
 )
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
@@ -219,7 +220,7 @@ def test_series_module_does_not_import_matplotlib():
         'from tire_shell_ros.figures import build, series',
         'from tire_shell_ros.tire_file import load_tire',
         "figures = series.all_figures([load_tire('belted_7.50x14')], points=3)",
-        'assert len(figures) == 12',
+        'assert len(figures) == 13',
         "loaded = sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib')",
         'print(loaded)',
         'sys.exit(1 if loaded else 0)',

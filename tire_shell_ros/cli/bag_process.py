@@ -15,7 +15,7 @@ import sys
 
 from tire_shell_ros.cli.bag_info import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
-from tire_shell_ros.model import LOSS_LAWS
+from tire_shell_ros.cli.loss_option import add_loss_argument
 
 # Formats of --table FORMAT (bag.tire_table.TABLE_FORMATS; not imported here, so that
 # `tire-shell process --help` does not load pyarrow).
@@ -32,7 +32,7 @@ def add_arguments(parser):
                              'publishes); with several bags, a folder of <name>/ bags')
     parser.add_argument('--tire', default='bias_ply_7.50x14', metavar='NAME|PATH',
                         help='tire name or YAML path (default %(default)s)')
-    parser.add_argument('--loss', choices=LOSS_LAWS, default='viscous', help='loss law')
+    add_loss_argument(parser)
     parser.add_argument('--table', action='append', default=[], metavar='parquet|csv|FILE',
                         help="parquet or csv: also write each bag's tire_state outputs as a "
                              'table, OUT/<name>.<fmt> (one bag: OUT.<fmt> beside OUT); a '
@@ -251,9 +251,13 @@ def _run_fleet(args, tasks, stream):
         with _engine(args, None) as engine:
             bar.note(f'{len(tasks)} bags, {engine.kind}, {engine.workers} worker(s)'
                      + (f' at {engine.address}' if engine.address else ''))
+            messages = 0
             for summary in engine.run(tasks):
                 summaries[summary['name']] = summary
                 bar.write(f'process: {bag_line(summary)}')
+                messages += summary['messages_in'] + summary['messages_out']
+                if bar.shown:      # the messages so far, on the bar (no line for it)
+                    bar.note(f'{messages:,} messages read + written')
                 bar.update()
         remove_leftovers(tasks)
     ordered = [summaries[task.name] for task in tasks]

@@ -4,7 +4,7 @@ import pathlib
 import time
 
 from tire_shell_ros.cli.errors import CliError
-from tire_shell_ros.model import LOSS_LAWS
+from tire_shell_ros.cli.loss_option import add_loss_argument, loss_law
 from tire_shell_ros.progress import Progress
 from tire_shell_ros.quoting import quote_path
 from tire_shell_ros.table import build_table, GridSpec, save_table, TableError
@@ -17,7 +17,7 @@ def add_arguments(parser):
     """Add the verb's options."""
     parser.add_argument('--tire', required=True, metavar='NAME|PATH',
                         help='shipped tire name (bias_ply_7.50x14, belted_7.50x14) or YAML path')
-    parser.add_argument('--loss', choices=LOSS_LAWS, default='viscous', help='loss law')
+    add_loss_argument(parser)
     parser.add_argument('--out', required=True, metavar='FILE', help='table file to write (.npz)')
     parser.add_argument('--force', action='store_true', help='overwrite an existing FILE')
     parser.add_argument('--quiet', action='store_true',
@@ -52,6 +52,7 @@ def run(args):
         tire = load_tire(args.tire)
     except TireFileError as exc:
         raise CliError(str(exc))
+    law = loss_law(tire, args.loss, args.tire)
     spec = GridSpec(speed_max_mps=args.speed_max, n_omega=args.n_omega,
                     pressure_min_Pa=args.pressure_min, pressure_max_Pa=args.pressure_max,
                     n_pressure=args.n_pressure, theta0_max=args.theta0_max,
@@ -60,7 +61,7 @@ def run(args):
     try:
         # A bar on a terminal, the step lines elsewhere, nothing with --quiet (progress.py).
         with Progress('build-table', quiet=args.quiet) as bar:
-            table = build_table(tire, args.loss, spec, progress=bar.note)
+            table = build_table(tire, law, spec, progress=bar.note)
             save_table(table, out, overwrite=args.force)
     except TableError as exc:
         raise CliError(str(exc))

@@ -5,7 +5,6 @@ import warnings
 
 from tire_shell_ros.cli import operating_points as op
 from tire_shell_ros.cli.errors import CliError
-from tire_shell_ros.model import LOSS_LAWS
 from tire_shell_ros.table import default_table, TableError, TireTable
 from tire_shell_ros.tire_file import load_tire, TireFileError
 
@@ -21,9 +20,9 @@ def add_arguments(parser):
     parser.add_argument('--tire', metavar='NAME|PATH', default='bias_ply_7.50x14',
                         help='tire of the default table (default %(default)s); with --table, '
                              'the table must have been built for it if given explicitly')
-    parser.add_argument('--loss', choices=LOSS_LAWS, default=None,
-                        help='loss law of the default table (default viscous); with --table, '
-                             'checked against the file')
+    parser.add_argument('--loss', default=None, metavar='LAW',
+                        help="loss law of the default table (default the tire file's "
+                             'loss.law, else viscous); with --table, checked against the file')
     op.add_point_arguments(parser)
     parser.add_argument('--json', action='store_true', help='print JSON (contract keys)')
 
@@ -46,7 +45,7 @@ def run(args):
         else:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter('always')
-                table = default_table(args.tire, args.loss or 'viscous')
+                table = default_table(args.tire, args.loss)
             for warning in caught:
                 print(f'tire-shell lookup: warning: {warning.message}', flush=True,
                       file=sys.stderr)

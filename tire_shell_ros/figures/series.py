@@ -15,6 +15,7 @@ import dataclasses
 
 import numpy as np
 
+from tire_shell_ros.figures import loss_law_figure
 from tire_shell_ros.model import free_wave, profiles, solve, STRUCTURAL, VISCOUS
 from tire_shell_ros.model.flags import any_flag, Flag
 from tire_shell_ros.model.groups import deflection_from_theta0
@@ -388,7 +389,36 @@ def all_figures(tires, points=DEFAULT_POINTS):
         raise ValueError(f'points must be at most {MAX_POINTS}, got {points}')
     tires = list(tires)
     return (viscous_figures(tires, points) + structural_figures(tires, points)
-            + [_wave_figure('fig16_standing_wave', tires, points)])
+            + [_wave_figure('fig16_standing_wave', tires, points),
+               loss_law_figure_data(tires, points)])
+
+
+def loss_law_figure_data(tires, points=DEFAULT_POINTS):
+    """Fig. 17 (ours): drag vs. speed under the viscous, structural and combined laws."""
+    v = speeds_mph(points)
+    curves = loss_law_figure.drag_curves(
+        tires, v, theta0=THETA0, rolling_limit_rad_s=ROLLING_LIMIT_RAD_S, mph_mps=MPH_mps,
+        psi_pa=PSI_Pa, lbf_n=LBF_N)
+    series = []
+    for (name, law), (drag, past, rest) in curves.items():
+        tire = next(t for t in tires if t.name == name)
+        label = f'{tire_label(tire)}, {law}'
+        series.append(Series(name=f'{name} {law}', label=label, x=v.copy(), y=drag,
+                             color_key=name, dash_key=law, past_critical=past))
+        if rest is not None:
+            series.append(Series(name=f'{name} {law} at rest', label=f'{label}, at rest',
+                                 x=np.zeros(1), y=np.array([rest]), color_key=name,
+                                 dash_key=law, marker_only=True, past_critical=np.zeros(1, bool)))
+    t0 = tires[0]
+    note = (f'viscous c̄ = {t0.viscous_c_bar:g}, structural g = {t0.structural_g:g}, combined: '
+            f'both; {loss_law_figure.PRESSURE_PSI:g} psi, θ0 = {THETA0:g} rad; open markers: '
+            'at rest')
+    return FigureData(key=loss_law_figure.KEY, number=loss_law_figure.NUMBER,
+                      title='Drag force vs. velocity, three loss laws', loss='combined',
+                      note=note, x_label=SPEED_AXIS[0], x_unit=SPEED_AXIS[1], x_si=SPEED_AXIS[2],
+                      y_label='drag force at the axle [lbf]', y_unit='lbf',
+                      y_si=('kN', LBF_N * 1e-3), series=series, legend_columns=2,
+                      critical_mph=_critical(tires), tire_labels=_labels(tires))
 
 
 CSV_HEADER = ('figure', 'series', 'x', 'x_unit', 'y', 'y_unit')

@@ -19,6 +19,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 
+from tire_shell_ros.model import LossLawError
+from tire_shell_ros.model.loss_registry import law_class
 from tire_shell_ros.quoting import quote, shorten
 from tire_shell_ros.tire_file import resolve_tire_path, TireFileError
 
@@ -70,8 +72,11 @@ SPECS = (
          'Lookup table file (.npz from tire-shell build-table); empty: build and cache the '
          "default table of `tire` and `loss_law`. A table file's own tire is used.",
          max_length=PATH_MAX),
-    Spec('loss_law', 'viscous', 'Damping law of the shell model.',
-         choices=('viscous', 'structural')),
+    Spec('loss_law', '',
+         "Damping law of the shell model: empty, the tire file's loss.law (viscous if it names "
+         'none); else a registered law, viscous, structural, combined or an installed '
+         "plug-in's name (docs/loss_laws.md). With table_path, the file's law must be it.",
+         max_length=NAME_MAX),
     Spec('inflation_pressure', 0.0,
          'Inflation pressure p0 [Pa], used while no fresh inflation_pressure message is there; '
          "0: the tire file's own (output_policy.fallback_pressure_Pa).",
@@ -199,6 +204,11 @@ def _check_value(name: str, value: Any) -> Optional[str]:
             return f'table_path: cannot use {quote(value)}: {exc.strerror}'
         if not found:
             return f'table_path: no table file at {quote(value)} (empty builds the default table)'
+    elif name == 'loss_law' and value:
+        try:
+            law_class(value)
+        except LossLawError as exc:
+            return f'loss_law: {shorten(str(exc))}'
     elif name == 'inflation_pressure' and not value >= 0.0:
         return f"inflation_pressure must be >= 0 Pa (0: the tire file's own); got {value!r}"
     elif name == 'frame_id' and not value.strip():

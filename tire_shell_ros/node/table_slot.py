@@ -43,9 +43,9 @@ def load_table(config: Config) -> TireTable:
     """
     try:
         if config.table_path:
-            table = TireTable.load(config.table_path, loss_law=config.loss_law)
+            table = TireTable.load(config.table_path, loss_law=config.loss_law or None)
         else:
-            table = default_table(config.tire, loss_law=config.loss_law)
+            table = default_table(config.tire, loss_law=config.loss_law or None)
     except (TableError, OSError, ValueError) as exc:
         raise TableLoadError(f'cannot load the lookup table: {shorten(str(exc))}') from None
     except Exception as exc:  # e.g. RecursionError, MemoryError from a hostile file
@@ -65,7 +65,7 @@ def load_table(config: Config) -> TireTable:
 
 def _source(config: Config) -> str:
     return (f'table_path {quote(config.table_path)}' if config.table_path
-            else f'tire {quote(config.tire)} ({config.loss_law})')
+            else f"tire {quote(config.tire)} ({config.loss_law or 'its loss.law'})")
 
 
 # report(condition or None, text): the slot's status for the node's 'table' health key.

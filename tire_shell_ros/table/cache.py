@@ -17,12 +17,12 @@ import warnings
 
 from tire_shell_ros import paths
 from tire_shell_ros.model import law_for, LossLawError, Tire
-from tire_shell_ros.quoting import quote_path
+from tire_shell_ros.quoting import quote, quote_path
 from tire_shell_ros.table.build import build_table, GridSpec
 from tire_shell_ros.table.lookup import load_table
 from tire_shell_ros.table.schema import FORMAT_VERSION, model_version, TableError
 from tire_shell_ros.table.table_file import save_table
-from tire_shell_ros.tire_file import load_tire, TireFileError
+from tire_shell_ros.tire_file import load_tire, resolve_tire_path, TireFileError
 
 
 def _resolve_tire(tire_name_or_path):
@@ -34,12 +34,19 @@ def _resolve_tire(tire_name_or_path):
         raise TableError(str(exc)) from None
 
 
-def _law_name(tire, loss_law):
-    """Return the name of the law that runs (``loss_law``, else the tire file's), validated."""
+def _law_name(tire, loss_law, source=None):
+    """Return the law that runs (``loss_law``, else the tire file's), validated."""
     try:
         return law_for(tire, loss_law)
     except LossLawError as exc:
-        raise TableError(f'tire {tire.name!r}: {exc}') from None
+        where = f'tire {quote(tire.name)}'
+        if source is not None and not isinstance(source, Tire):
+            try:
+                where = f'tire file {quote_path(resolve_tire_path(source))}'
+            except TireFileError:
+                pass
+        raise TableError(f'loss law {quote(loss_law or tire.loss_law)} for {where}: '
+                         f'{exc}') from None
 
 
 def cache_key(tire, loss_law, spec):
@@ -58,7 +65,7 @@ def cache_path(tire_name_or_path, loss_law=None, spec=None):
     tire = _resolve_tire(tire_name_or_path)
     spec = spec or GridSpec()
     safe = re.sub(r'[^A-Za-z0-9._-]+', '_', tire.name) or 'tire'
-    loss_law = _law_name(tire, loss_law).name
+    loss_law = _law_name(tire, loss_law, tire_name_or_path).name
     key = cache_key(tire, loss_law, spec)
     try:
         directory = paths.cache_dir()
@@ -86,7 +93,7 @@ def default_table(tire_name_or_path, loss_law=None, *, spec=None, progress=None)
     """
     tire = _resolve_tire(tire_name_or_path)
     spec = spec or GridSpec()
-    loss_law = _law_name(tire, loss_law).name
+    loss_law = _law_name(tire, loss_law, tire_name_or_path).name
     try:
         path = cache_path(tire, loss_law, spec)
     except TableError as exc:  # no usable cache: still a working (uncached) table
