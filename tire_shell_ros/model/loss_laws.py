@@ -68,6 +68,13 @@ class LossLaw:
         ``patch_term`` at a fixed θ is proportional to cos θ0 (it is linear in z̄' alone, as
         the viscous law's): then Pθ = N - cos θ0·G(θ) and the patch has a virtual onset
         (``model.solve.virtual_onset_cos_theta0``), the table's sqrt origin.
+    peak_at_axle : bool
+        The patch pressure is largest at θ = 0+ (the structural law's: its term adds
+        g·KA·|z̄| there, and nothing tilts Pθ forward).
+    kink_rule : str
+        How a table of a kinked law finds the branch at a deflection: ``'closed_form'`` (the
+        structural law's edges pass θ0 together, ``model.solve.structural_kink_cos_theta0``)
+        or ``'edge'`` (per side: the inner branch unless its edge lies beyond θ0).
 
     """
 
@@ -77,6 +84,8 @@ class LossLaw:
     kinked = False
     needs_slope = True
     shape_proportional = False
+    peak_at_axle = False
+    kink_rule = 'edge'
 
     def __init__(self, tire, branch=None):
         self.tire = tire
@@ -246,6 +255,8 @@ class StructuralLaw(LossLaw):
     jumps_at_rest = True
     kinked = True
     needs_slope = False
+    peak_at_axle = True
+    kink_rule = 'closed_form'
 
     def _sign(self, z0):
         if self.branch_name is None:
@@ -287,6 +298,8 @@ class CombinedLaw(StructuralLaw):
 
     name = COMBINED
     needs_slope = True
+    peak_at_axle = False
+    kink_rule = 'edge'
 
     def coefficients(self, omega_rad_s, groups):
         return (groups['CWA'],) + StructuralLaw.coefficients(self, omega_rad_s, groups)

@@ -95,7 +95,7 @@ def loss_coefficient(tire, loss, omega_rad_s, CWA):
     return law.coefficients(np.asarray(omega_rad_s), {'CWA': CWA})[0]
 
 
-def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
+def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss, side=1):
     """
     Cos θ0 at which the patch appears on the forward side: Pθ(0+) = 0 (Eq. 22, Eq. 24).
 
@@ -103,12 +103,14 @@ def contact_onset_cos_theta0(tire, WA, PA, loss_coeff, loss):
     in cos θ0. The loss law adds L·(1 - cos θ0) there (``LossLaw.axle_coefficient``: g·KA for
     the structural law, 0 for the viscous one). Contact needs cos θ0 below the returned value
     (>= 1: contact at any deflection). ``loss_coeff``: the law's coefficients (one array for
-    a one-coefficient law).
+    a one-coefficient law). ``side`` -1: the aft side's onset, where the law's term subtracts.
     """
     KA = tire.KA
     law = contact_patch.patch_law(loss)
     coeffs = loss_coeff if isinstance(loss_coeff, tuple) else (loss_coeff,)
     extra = law.axle_coefficient(coeffs)
+    if side != 1:
+        extra = side * extra
     return (1.0 + KA + WA * PA / (1.0 + KA) + extra) / (8.0 + KA + extra)
 
 
@@ -221,11 +223,11 @@ def solve(tire: Tire, omega_rad_s: ArrayLike, deflection_m: ArrayLike,
     points = [np.ravel(x) for x in (omega_in, H_in, p_in)]
     each = []
     for k in range(points[0].size):
-        args = [x[k:k + 1] for x in points]
+        o_k, h_k, p_k = (x[k:k + 1] for x in points)
         try:
-            each.append(_solve(tire, guarded, *args, include_shear, below_flat))
+            each.append(_solve(tire, guarded, o_k, h_k, p_k, include_shear, below_flat))
         except _LawRaised:
-            each.append(_failed_point(tire, *args))
+            each.append(_failed_point(tire, o_k, h_k, p_k))
     return Solution(**{name: np.concatenate([getattr(one, name) for one in each])
                        .reshape(omega_in.shape) for name in SOLUTION_FIELDS})
 
