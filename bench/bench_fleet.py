@@ -75,10 +75,12 @@ def timed(engine, tasks):
     return wall, summaries
 
 
-def warm(engine, tiny, out):
-    """Load the table and the compiled loops on every worker (tiny bags, a few each)."""
-    for _round in range(2):
-        timed(engine, tasks_for(tiny, out)[:engine.workers * 4])
+def warm(engine, tiny, drives, out):
+    """Load the table and the compiled loops on every worker (tiny bags, then two drives)."""
+    timed(engine, tasks_for(tiny, out)[:engine.workers * 4])
+    # A drive's batches are large enough for the parallel lookup loop, which tiny bags never
+    # reach: its compiled code is loaded here, not in the first timed run.
+    timed(engine, tasks_for(drives, out)[:engine.workers * 2])
 
 
 def noop(_k):
@@ -118,7 +120,7 @@ def main():
             engines[f'{workers} worker'] = local_cluster(workers)
             results[f'{workers} worker start-up'] = time.perf_counter() - start
         for engine in engines.values():
-            warm(engine, tiny, work / 'warm')
+            warm(engine, tiny, drives, work / 'warm')
         # The engines take turns, so that load from elsewhere falls on all of them alike.
         for _attempt in range(args.repeat):
             for key, engine in engines.items():
