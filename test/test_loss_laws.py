@@ -1,0 +1,280 @@
+"""
+Loss laws as plug-ins (issue 15): registry, tire files, combined law, failing laws, tables.
+
+The registry and its refusals, tire files naming a law, the combined law, laws that fail at
+some points, and the combined law's table. A plug-in installed as a package is tested in
+``test_loss_law_plugin.py``; here laws are ``LossLaw`` subclasses passed to ``solve``
+directly (the model takes a law object as it takes a name), so no entry point is involved.
+"""
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from tire_shell_ros.model import (
+    COMBINED,
+    Flag,
+    law_for,
+    LossLawError,
+    registered_names,
+    solve,
+    STRUCTURAL,
+    VISCOUS,
+)
+from tire_shell_ros.model.loss_laws import LossLaw, ViscousLaw
+from tire_shell_ros.model.loss_registry import check_name, law_class
+from tire_shell_ros.table import build_table, cache_path, GridSpec
+from tire_shell_ros.tire_file import load_tire, tire_from_dict, tire_to_dict, TireFileError
+
+BIAS = load_tire('bias_ply_7.50x14')
+BELTED = load_tire('belted_7.50x14')
+OMEGA = np.array([0.0, 1e-3, 20.0, 60.0, 110.0, 160.0])
+H = np.array([0.0, 0.004, 0.012, 0.02, 0.03, 0.05])
+
+
+def test_the_shipped_laws_are_registered_by_name():
+    assert registered_names()[:3] == [VISCOUS, STRUCTURAL, COMBINED]
+    assert law_class(COMBINED).kinked and law_class(COMBINED).jumps_at_rest
+    assert not law_class(VISCOUS).kinked and law_class(VISCOUS).shape_proportional
+
+
+@pytest.mark.parametrize('name, words', [
+    ('os:system', 'looks like a module or file path'),
+    ('pkg.module.Law', 'looks like a module or file path'),
+    ('../evil', 'looks like a module or file path'),
+    ('C:\\law', 'looks like a module or file path'),
+    ('', 'is not a law name'),
+    ('1law', 'is not a law name'),
+    ('x' * 65, 'is not a law name'),
+    ('sticky', "'sticky' is not registered: the laws installed are viscous, structural"),
+])
+def test_a_law_name_that_is_no_registered_name_is_refused(name, words):
+    with pytest.raises(LossLawError, match=None) as caught:
+        law_class(name)
+    assert words in str(caught.value)
+
+
+def test_check_name_accepts_plain_identifiers():
+    for name in ('viscous', 'speed_viscous', 'my-law2'):
+        assert check_name(name) == name
+
+
+def document(**loss):
+    doc = tire_to_dict(BIAS)
+    doc['loss'].update(loss)
+    return doc
+
+
+def test_a_tire_file_naming_a_module_path_is_refused_naming_file_and_law():
+    for name in ('tire_shell_ros.model.loss_laws:ViscousLaw', 'os.system', 'a/b'):
+        with pytest.raises(TireFileError) as caught:
+            tire_from_dict(document(law=name), source='/data/hostile.yaml')
+        text = str(caught.value)
+        assert 'hostile.yaml' in text and name in text and 'module or file path' in text
+
+
+def test_a_tire_file_names_a_shipped_law_and_old_files_keep_working():
+    assert BIAS.loss_law == '' and BIAS.loss_parameters == ()
+    assert law_for(BIAS).name == VISCOUS
+    tire = tire_from_dict(document(law='combined'), source='c.yaml')
+    assert tire.loss_law == COMBINED and law_for(tire).name == COMBINED
+    # Round trip: the law is written back; the defaults stay the old file's shape.
+    assert tire_from_dict(tire_to_dict(tire)) == tire
+    assert 'law' not in tire_to_dict(BIAS)['loss']
+    # An explicit choice wins over the file's law.
+    assert law_for(tire, VISCOUS).name == VISCOUS
+    sol = solve(tire, 60.0, 0.02)
+    assert float(sol.drag_N) == float(solve(BIAS, 60.0, 0.02, loss=COMBINED).drag_N)
+
+
+def test_unknown_keys_in_the_loss_section_are_still_refused():
+    with pytest.raises(TireFileError, match='unknown field'):
+        tire_from_dict(document(speed_coefficient_s_m=0.1), source='x.yaml')
+    with pytest.raises(TireFileError, match='unknown field'):
+        tire_from_dict(document(law='viscous', speed_coefficient_s_m=0.1), source='x.yaml')
+
+
+def test_the_cache_key_follows_the_law():
+    combined = tire_from_dict(document(law='combined'), source='c.yaml')
+    assert cache_path(BIAS) != cache_path(combined)
+    assert cache_path(combined) == cache_path(BIAS, COMBINED).with_name(
+        cache_path(combined).name)
+    assert '-combined-' in cache_path(combined).name
+
+
+def test_combined_law_is_viscous_without_g_and_structural_without_c_bar():
+    o, h = np.meshgrid(OMEGA, H)
+    fields = ('theta_fwd', 'theta_aft', 'load_N', 'drag_N', 'max_pressure_Pa', 'decay_d',
+              'decay_d_aft', 'wavenumber_fwd', 'wavenumber_aft', 'CWA', 'flags')
+    for tire in (BIAS, BELTED):
+        pairs = ((tire.replace(structural_g=0.0), VISCOUS),
+                 (tire.replace(viscous_c_bar=0.0), STRUCTURAL))
+        for reduced, other in pairs:
+            got = solve(reduced, o, h, loss=COMBINED).as_dict()
+            ref = solve(reduced, o, h, loss=other).as_dict()
+            for field in fields:
+                np.testing.assert_allclose(got[field], ref[field], rtol=1e-12, atol=1e-15,
+                                           err_msg=f'{tire.name} {other} {field}')
+
+
+def test_combined_law_drags_more_than_either_alone_when_rolling():
+    for tire in (BIAS, BELTED):
+        omega = np.linspace(5.0, 150.0, 30)
+        combined = solve(tire, omega, 0.025, loss=COMBINED).drag_N
+        for other in (VISCOUS, STRUCTURAL):
+            assert np.all(combined > solve(tire, omega, 0.025, loss=other).drag_N)
+        # At rest both losses vanish: the shell is symmetric, no drag.
+        assert float(solve(tire, 0.0, 0.025, loss=COMBINED).drag_N) == 0.0
+
+
+class RaisingLaw(ViscousLaw):
+    """Viscous, but raises for any point faster than 100 rad/s (a user's bug)."""
+
+    name = 'raising'
+
+    def coefficients(self, omega_rad_s, groups):
+        if np.any(np.asarray(omega_rad_s) > 100.0):
+            raise RuntimeError('no data above 100 rad/s')
+        return super().coefficients(omega_rad_s, groups)
+
+
+class NanLaw(ViscousLaw):
+    """Viscous, but its damping term is NaN wherever the shell is deflected past θ0 = 0.3."""
+
+    name = 'nan_law'
+
+    def patch_term(self, coeffs, z0, z1, side, z2=None):
+        out = super().patch_term(coeffs, z0, z1, side, z2)
+        bad = z0 < np.cos(0.3) - 1.0
+        if z2 is None:
+            return np.where(bad, np.nan, out)
+        return np.where(bad, np.nan, out[0]), out[1]
+
+
+class InfCoefficientLaw(ViscousLaw):
+    """Viscous, with an infinite coefficient at one pressure (a user's division by zero)."""
+
+    name = 'inf_law'
+
+    def coefficients(self, omega_rad_s, groups):
+        (cwa,) = super().coefficients(omega_rad_s, groups)
+        return (np.where(groups['PA'] > 2.1 * groups['PA'].min(), np.inf, cwa),)
+
+
+@pytest.mark.parametrize('law_type, failing', [
+    (RaisingLaw, lambda o, h, p: o > 100.0),
+    (NanLaw, lambda o, h, p: h > BIAS.outer_radius_m * (1.0 - np.cos(0.3))),
+    (InfCoefficientLaw, lambda o, h, p: p > 2.1 * 1.0e5),
+])
+def test_a_law_failing_at_some_points_flags_those_points_only(law_type, failing):
+    law = law_type(BIAS)
+    o, h, p = (x.ravel() for x in np.meshgrid(OMEGA * 1.2, H, [1.0e5, 2.5e5]))
+    sol = solve(BIAS, o, h, p, loss=law)
+    bad = failing(o, h, p)
+    assert bad.any() and (~bad).any()
+    flagged = (sol.flags & int(Flag.LOSS_LAW_FAILED)) != 0
+    np.testing.assert_array_equal(flagged, bad)
+    assert np.all(sol.flags[bad] == int(Flag.LOSS_LAW_FAILED))
+    assert np.all(np.isnan(sol.load_N[bad])) and np.all(np.isnan(sol.drag_N[bad]))
+    # Every other point is the viscous law's own answer, exactly.
+    ref = solve(BIAS, o[~bad], h[~bad], p[~bad], loss=VISCOUS)
+    np.testing.assert_array_equal(sol.drag_N[~bad], ref.drag_N)
+    np.testing.assert_array_equal(sol.flags[~bad], ref.flags)
+
+
+def test_a_law_with_wrong_parameters_is_refused_by_the_law():
+    class NeedsK(ViscousLaw):
+        name = 'needs_k'
+        PARAMETERS = {'k_s_m': (0.0, 1.0)}
+
+    with pytest.raises(LossLawError, match='needs loss.k_s_m'):
+        NeedsK(BIAS)
+    tire = BIAS.replace(loss_law='needs_k', loss_parameters=(('k_s_m', 3.0),))
+    with pytest.raises(LossLawError, match='out of range'):
+        NeedsK(tire)
+    assert NeedsK(BIAS.replace(loss_law='needs_k',
+                               loss_parameters=(('k_s_m', 0.5),))).parameters == {'k_s_m': 0.5}
+
+
+def test_the_base_class_says_what_a_law_must_implement():
+    with pytest.raises(NotImplementedError):
+        LossLaw(BIAS).coefficients(np.zeros(1), {})
+
+
+def tire_shell(*args):
+    exe = str(pathlib.Path(sys.executable).parent / 'tire-shell')
+    return subprocess.run([exe, *map(str, args)], capture_output=True, text=True, check=False,
+                          timeout=300)
+
+
+def test_cli_loss_combined_and_a_refused_law(tmp_path):
+    done = tire_shell('solve', '--tire', 'belted_7.50x14', '--omega', '40', '--deflection',
+                      '0.02', '--loss', 'combined', '--json')
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)['drag_N'] == pytest.approx(
+        float(solve(BELTED, 40.0, 0.02, loss=COMBINED).drag_N), rel=1e-12)
+    for name in ('os:system', 'sticky'):
+        done = tire_shell('solve', '--tire', 'belted_7.50x14', '--omega', '40', '--deflection',
+                          '0.02', '--loss', name)
+        assert done.returncode == 2 and name in done.stderr and 'belted_7.50x14.yaml' in (
+            done.stderr), done.stderr
+        assert 'Traceback' not in done.stderr
+    path = tmp_path / 'combined.yaml'
+    path.write_text(yaml.safe_dump(document(law='combined')))
+    done = tire_shell('solve', '--tire', path, '--omega', '40', '--deflection', '0.02', '--json')
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)['drag_N'] == pytest.approx(
+        float(solve(BIAS, 40.0, 0.02, loss=COMBINED).drag_N), rel=1e-12)
+
+
+@pytest.mark.parametrize('tire', [BIAS, BELTED], ids=lambda t: t.name)
+def test_combined_table_accuracy_as_measured(tire):
+    """
+    The combined law's default table against the solver at 20 000 random points.
+
+    Its edges pass θ0 at different deflections fore and aft (no closed form, ``branch_rule:
+    edge``), and the whole-law part interpolates across that kink (the forward edge hugs θ0
+    over a range of deflections): the issue-4 goal (load 0.5 %, drag 0.5 % or 0.5 N, pressure
+    0.5 %, edges 1e-3 rad) holds at 99 % of the points or more, the worst within 10x the goal
+    (measured: 99.25-100 %, worst 7x, docs/loss_laws.md).
+    """
+    table = build_table(tire, COMBINED)
+    assert table.header['branch_rule'] == 'edge' and table.header['loss']['name'] == COMBINED
+    rng = np.random.default_rng(11)
+    n = 20000
+    o = rng.uniform(*table.omega_range, n)
+    h = rng.uniform(*table.deflection_range, n)
+    p = rng.uniform(*table.pressure_range, n)
+    ref = solve(tire, o, h, p, loss=COMBINED)
+    got = table.lookup(o, h, p)
+    contact = ref.load_N > 0.0
+    assert np.all(got['load_N'][~contact] == 0.0) and np.all(got['load_N'][contact] > 0.0)
+    edge = np.maximum(np.abs(got['theta_fwd'] - ref.theta_fwd),
+                      np.abs(got['theta_aft'] - ref.theta_aft)) / 1e-3
+    load = np.abs(got['load_N'] - ref.load_N)[contact] / (5e-3 * ref.load_N[contact])
+    drag = np.abs(got['drag_N'] - ref.drag_N) / np.maximum(5e-3 * np.abs(ref.drag_N), 0.5)
+    for name, err in (('edge', edge), ('load', load), ('drag', drag)):
+        assert np.mean(err <= 1.0) >= 0.99, (name, np.mean(err <= 1.0))
+        assert err.max() <= 10.0, (name, err.max())
+    # The one-point lookup (numpy, not compiled, for this table) and the inverse agree with it.
+    for k in range(0, n, 997):
+        values, flags = table.lookup_values(float(o[k]), float(h[k]), float(p[k]))
+        assert values[table.fields.index('drag_N')] == pytest.approx(got['drag_N'][k],
+                                                                      rel=1e-12, abs=1e-12)
+    loads = np.where(contact, ref.load_N, 0.0)[:200]
+    back = table.deflection_for_load(loads[loads > 0], o[:200][loads > 0], p[:200][loads > 0])
+    again = table.lookup(o[:200][loads > 0], back, p[:200][loads > 0])['load_N']
+    np.testing.assert_allclose(again, loads[loads > 0], rtol=1e-9)
+
+
+def test_combined_table_layout():
+    """The structural law's five parts; outside θ0 the whole law (bench_loss_laws times it)."""
+    table = build_table(BIAS, COMBINED, GridSpec(n_omega=5, n_pressure=2, n_contact=8))
+    assert sorted(table.parts) == ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer', 'rest']
+    assert table.header['side_parts']['fwd_outer']['branch'] == COMBINED
+    assert table.header['side_parts']['fwd_inner']['branch'] == 'combined_inner'
