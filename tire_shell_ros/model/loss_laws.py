@@ -313,9 +313,18 @@ class CombinedLaw(StructuralLaw):
         return term, side * (cwa * z2 + gka * sign * z1)
 
     def free_CWA(self, WA, KA, coeffs):
+        # Eq. 64's equivalent depends on Ω alone (WA, CWA, g·KA; KA is the tire's), not on
+        # the deflection or pressure: solved once per distinct Ω (a table's rows share few).
         cwa, gka = coeffs
-        return (free_wave.structural_equivalent_CWA(WA, KA, gka, +1, viscous_CWA=cwa),
-                free_wave.structural_equivalent_CWA(WA, KA, gka, -1, viscous_CWA=cwa))
+        WA, KA, cwa, gka = np.broadcast_arrays(WA, KA, cwa, gka)
+        keys = np.stack([np.ravel(a) for a in (WA, KA, cwa, gka)], axis=1)
+        unique, index = np.unique(keys, axis=0, return_inverse=True)
+        index = np.ravel(index)
+        u_wa, u_ka, u_cwa, u_gka = unique.T
+        return tuple(
+            free_wave.structural_equivalent_CWA(u_wa, u_ka, u_gka, side,
+                                                viscous_CWA=u_cwa)[index].reshape(WA.shape)
+            for side in (+1, -1))
 
     def axle_coefficient(self, coeffs):
         return coeffs[1]
