@@ -79,8 +79,10 @@ CONDITIONS = {c.name: c for c in (
 # Model flags that make a published estimate's status WARN. REVERSED_ROTATION (a wheel rolling
 # backwards, solved as |Ω| with mirrored signs) and OVERDAMPED_WAVE (Eq. 39 gives no
 # oscillation, b reported 0) describe the point; they do not ask for care.
+# LOSS_LAW_FAILED (a plug-in loss law failed at a table node: NaN there) asks for care.
 MODEL_WARN_FLAGS = (Flag.NO_CONTACT | Flag.PAST_CRITICAL_SPEED | Flag.NEAR_CRITICAL_SPEED
-                    | Flag.WEAK_WAVE_DECAY | Flag.SHELL_UNSTABLE | Flag.EDGE_NOT_FOUND)
+                    | Flag.WEAK_WAVE_DECAY | Flag.SHELL_UNSTABLE | Flag.EDGE_NOT_FOUND
+                    | Flag.LOSS_LAW_FAILED)
 # Every flag of a published estimate that makes its status WARN (each with its condition).
 WARN_FLAGS = MODEL_WARN_FLAGS | Flag.OUT_OF_TABLE | Flag.STALE_INPUT
 
