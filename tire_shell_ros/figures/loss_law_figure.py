@@ -25,6 +25,8 @@ def drag_curves(tires, speeds_mph, *, theta0, rolling_limit_rad_s, mph_mps, psi_
     """
     Return {(tire name, law): (drag [lbf], past critical, drag at rest [lbf] or None)}.
 
+    The three shipped laws for every tire, and a tire file's own law (``loss.law``) too.
+
     Parameters
     ----------
     tires : list of Tire
@@ -44,7 +46,9 @@ def drag_curves(tires, speeds_mph, *, theta0, rolling_limit_rad_s, mph_mps, psi_
         H = float(deflection_from_theta0(tire, theta0))
         p0 = PRESSURE_PSI * psi_pa
         omega = np.asarray(speeds_mph, dtype=float) * mph_mps / tire.outer_radius_m
-        for name in LAWS:
+        # A tire file naming a law of its own (a plug-in) adds its curve to the three.
+        own = (tire.loss_law,) if tire.loss_law and tire.loss_law not in LAWS else ()
+        for name in LAWS + own:
             law = law_for(tire, name)
             rest = None
             if law.jumps_at_rest:
