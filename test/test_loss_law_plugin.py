@@ -283,3 +283,25 @@ def test_a_node_whose_tire_names_code_does_not_start(plugin):
     assert code != 0, text
     assert 'speed_damping:SpeedViscousLaw' in text and 'node_bad.yaml' in text
     assert 'module or file path' in text and 'Traceback' not in text
+
+
+FIGURE = """
+import json, sys
+from tire_shell_ros.figures import series
+from tire_shell_ros.model import solve
+from tire_shell_ros.tire_file import load_tire
+tire = load_tire(sys.argv[1])
+fig = series.loss_law_figure_data([tire], 4)
+curve = next(s for s in fig.series if s.name == 'speedy speed_viscous')
+omega = curve.x[-1] * series.MPH_mps / tire.outer_radius_m
+drag = float(solve(tire, omega, series.deflection_m(tire), 24.0 * series.PSI_Pa).drag_N)
+print(json.dumps({'names': [s.name for s in fig.series], 'y': float(curve.y[-1]),
+                  'drag_lbf': drag / series.LBF_N}))
+"""
+
+
+def test_the_loss_law_figure_draws_the_tire_files_own_law(plugin):
+    out = child(FIGURE, plugin['env'], plugin['tire'])
+    assert {'speedy viscous', 'speedy structural', 'speedy combined',
+            'speedy speed_viscous'} <= set(out['names'])
+    assert out['y'] == pytest.approx(out['drag_lbf'], rel=1e-12)
