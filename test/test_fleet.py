@@ -287,7 +287,7 @@ def test_an_unreachable_scheduler_is_named_within_the_timeout(drives, tmp_path, 
     assert code == 2, err
     assert f"cannot reach the Dask scheduler at '{address}' within 1 s" in err
     assert 'Traceback' not in err and len(err.strip().splitlines()) == 1
-    assert not out.exists() or os.listdir(out) == []
+    assert not out.exists()
 
 
 def test_a_local_cluster_of_two_workers_gives_the_same_outputs(drives, alone, tmp_path):

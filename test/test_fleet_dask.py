@@ -188,3 +188,28 @@ def test_a_killed_worker_s_bag_runs_again_elsewhere_and_is_written_once(cluster,
     assert sorted(os.listdir(out)) == ['lap_a', 'lap_b', 'lap_c']
     assert tree_digest(out) == tree_digest(expected)
     client.wait_for_workers(2, timeout=START_TIMEOUT_S)   # the nanny restarted the worker
+
+
+def test_a_scheduler_without_workers_is_named_within_the_timeout(tmp_path, reference):
+    bags, _expected, _summary = reference
+    scheduler_file = tmp_path / 'scheduler.json'
+    with open(tmp_path / 'scheduler.log', 'wb') as log:
+        scheduler = start([DASK, 'scheduler', '--host', '127.0.0.1', '--port', '0',
+                           '--no-dashboard', '--dashboard-address', '127.0.0.1:0',
+                           '--scheduler-file', scheduler_file], log)
+        try:
+            deadline = time.monotonic() + START_TIMEOUT_S
+            while not scheduler_file.exists() or not scheduler_file.read_text().strip():
+                assert scheduler.poll() is None and time.monotonic() < deadline
+                time.sleep(0.1)
+            time.sleep(0.2)
+            address = json.loads(scheduler_file.read_text())['address']
+            out = tmp_path / 'out'
+            code, summary, err = process([bags], out, '--scheduler', address,
+                                         '--connect-timeout', '1')
+        finally:
+            stop(scheduler)
+    assert code == 2 and summary is None
+    assert f"the Dask scheduler at '{address}' has no worker after 1 s" in err
+    assert f'dask worker {address}' in err and 'Traceback' not in err
+    assert not out.exists()

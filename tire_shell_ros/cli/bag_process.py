@@ -7,6 +7,7 @@ input (``fleet``), run in this process, on a local Dask cluster (``--workers N``
 existing one (``--scheduler ADDRESS``); a summary per bag; exit 1 if a bag failed.
 """
 
+import contextlib
 import json
 import math
 import os
@@ -198,25 +199,36 @@ def _load_table(lookup, note):
     return table
 
 
-def _engine(args, note):
+@contextlib.contextmanager
+def _engine(args, tasks, note):
+    """Yield the run's engine; after it, delete what killed attempts of ``tasks`` left."""
     from tire_shell_ros.fleet.engine import EngineError, open_engine
+    from tire_shell_ros.fleet.task import remove_leftovers
     try:
-        return open_engine(args.workers, args.scheduler, connect_timeout_s=args.connect_timeout,
-                           note=note)
+        engine = open_engine(args.workers, args.scheduler,
+                             connect_timeout_s=args.connect_timeout, note=note)
     except EngineError as exc:
         raise CliError(str(exc))
+    over = False
+    try:
+        with engine:
+            yield engine
+        over = True
+    finally:
+        # Once the run is over, or its own workers are stopped (an interrupt), no attempt of
+        # it is writing. A task cancelled on an existing cluster may still be running there,
+        # and one in this process has removed its staging folder itself: theirs to remove.
+        if engine.kind == 'local cluster' or (over and engine.kind == 'scheduler'):
+            remove_leftovers(tasks)
 
 
 def _run_single(args, task, stream):
     """One bag, as process always ran it; exit 2 with the reason if it fails."""
-    from tire_shell_ros.fleet.task import remove_leftovers
     from tire_shell_ros.progress import Progress
     with Progress('process', quiet=args.quiet, stdout=stream) as bar:
         table = _load_table(task.lookup, bar.note)
-        with _engine(args, bar.note) as engine:
+        with _engine(args, [task], bar.note) as engine:
             summary = next(engine.run([task]))
-        if engine.kind != 'in-process':
-            remove_leftovers([task])
         if summary['status'] != 'ok':
             raise CliError(summary['error'])
         total = summary['messages_in'] + summary['messages_out']
@@ -237,18 +249,17 @@ def _run_fleet(args, tasks, stream):
     """Several bags: every bag attempted, a line each as it completes, a summary; 0 or 1."""
     import time
 
-    from tire_shell_ros.fleet.task import remove_leftovers
     from tire_shell_ros.progress import Progress
     started = time.perf_counter()
     with Progress('process', quiet=args.quiet, stdout=stream) as steps:
         table = _load_table(tasks[0].lookup, steps.note)
-    os.makedirs(args.output, exist_ok=True)
     summaries = {}
     with Progress('process', total=len(tasks), unit='bag', quiet=args.quiet,
                   stdout=stream) as bar:
         # In this process a bag's step lines would interleave with the bag lines: only the
         # bar (or nothing) shows progress within a run of several bags.
-        with _engine(args, None) as engine:
+        with _engine(args, tasks, None) as engine:
+            os.makedirs(args.output, exist_ok=True)     # once the engine is there to fill it
             bar.note(f'{len(tasks)} bags, {engine.kind}, {engine.workers} worker(s)'
                      + (f' at {engine.address}' if engine.address else ''))
             messages = 0
@@ -259,7 +270,6 @@ def _run_fleet(args, tasks, stream):
                 if bar.shown:      # the messages so far, on the bar (no line for it)
                     bar.note(f'{messages:,} messages read + written')
                 bar.update()
-        remove_leftovers(tasks)
     ordered = [summaries[task.name] for task in tasks]
     failed = [s for s in ordered if s['status'] != 'ok']
     seconds = time.perf_counter() - started
