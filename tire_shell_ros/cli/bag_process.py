@@ -18,10 +18,6 @@ from tire_shell_ros.cli.bag_info import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.cli.loss_option import add_loss_argument
 
-# Formats of --table FORMAT (bag.tire_table.TABLE_FORMATS; not imported here, so that
-# `tire-shell process --help` does not load pyarrow).
-TABLE_FORMATS = ('parquet', 'csv')
-
 
 def add_arguments(parser):
     """Add the verb's options."""
@@ -86,6 +82,7 @@ def add_arguments(parser):
 
 def _tables(args):
     """Split --table into (output table format or '', lookup table file or None)."""
+    from tire_shell_ros.bag.tire_table import TABLE_FORMATS  # pyarrow: not for --help
     formats = [v for v in args.table if v in TABLE_FORMATS]
     files = [v for v in args.table if v not in TABLE_FORMATS]
     files += [args.lookup_table] if args.lookup_table else []

@@ -3,10 +3,13 @@ The BAG arguments of ``tire-shell process`` as named inputs, checked before any 
 
 An argument is
 
-- a bag: a ``.mcap`` file, or a folder with a ``metadata.yaml`` or ``*.mcap`` files of its own
-  (a split bag is one bag, as ``BagReader`` reads it);
-- a folder holding bags: a folder that is no bag itself; its entries that are bags (folders
-  and ``.mcap`` files, one level down, hidden entries skipped) in name order;
+- a bag: a ``.mcap`` file, or a folder with a ``metadata.yaml``, or a folder with ``.mcap``
+  files and no subfolder holding bag files (a split bag, or one whose recorder was killed
+  before it wrote ``metadata.yaml``: one bag, as ``BagReader`` reads it);
+- a folder holding bags: any other folder; its entries that are bags (folders and ``.mcap``
+  files, one level down, hidden entries skipped) in name order. A folder of loose ``.mcap``
+  files alone is one split bag by the rule above: give ``'drives/*.mcap'`` to take each file
+  as a bag;
 - a glob (``drives/*.mcap``, quoted so the shell leaves it): the bags among its matches, in
   name order; matches that are no bag (a README) are skipped.
 
@@ -48,19 +51,45 @@ def is_pattern(argument):
     return bool(GLOB_CHARACTERS & set(argument)) and not os.path.lexists(argument)
 
 
+def _bag_files(path):
+    """Return (has metadata.yaml, has .mcap files, has subfolders with either) of a folder."""
+    meta = mcap = nested = False
+    with os.scandir(path) as entries:
+        for entry in entries:
+            if entry.name == METADATA_FILE:
+                meta = True
+            elif entry.name.endswith('.mcap') and entry.is_file():
+                mcap = True
+            elif not entry.name.startswith('.') and entry.is_dir():
+                nested = nested or _bag_files_inside(entry.path)
+    return meta, mcap, nested
+
+
+def _bag_files_inside(path):
+    try:
+        with os.scandir(path) as entries:
+            return any(e.name == METADATA_FILE or e.name.endswith('.mcap') for e in entries)
+    except OSError:
+        return False
+
+
 def is_bag(path):
-    """Tell whether ``path`` is a bag: an ``.mcap`` file, or a folder with bag files of its own."""
+    """
+    Tell whether ``path`` is one bag (module docstring).
+
+    A folder is one bag if it has a ``metadata.yaml``, or ``.mcap`` files and no subfolder
+    with bag files (then its ``.mcap`` files are bags of a folder holding bags).
+    """
     path = pathlib.Path(path)
     if path.is_file():
         return path.suffix == '.mcap' or path.name == METADATA_FILE
     if not path.is_dir():
         return False
     try:
-        with os.scandir(path) as entries:
-            return any(e.name == METADATA_FILE or (e.name.endswith('.mcap') and e.is_file())
-                       for e in entries)
+        meta, mcap, nested = _bag_files(path)
     except OSError:
         return True           # unreadable: a bag to report, not a folder to look into
+    return meta or (mcap and not nested)
 
 
 def _bags_in(folder):

@@ -52,7 +52,7 @@ class LookupSpec:
     """Which lookup table a task uses: a table file, or the tire's default (cached) table."""
 
     tire: str = 'bias_ply_7.50x14'
-    loss: str = 'viscous'
+    loss: str | None = None        # a loss law's name; None the tire file's (loss.law)
     path: str = ''                 # a table file; '' the default table of ``tire``
 
 
