@@ -303,8 +303,21 @@ def _fig16(s):
     return [W40, W100, P24, W100, d, b_fwd]
 
 
+def _fig17(s):
+    fig = 'fig17_drag_loss_laws'
+    start = [f1(s.y(fig, f'{t} combined')[0]) for t in (BIAS, BELTED)]
+    for t, value in zip((BIAS, BELTED), start):   # the structural law's, on rolling
+        assert f1(s.y(fig, f'{t} structural')[0]) == value
+    peaks = []
+    for t in (BIAS, BELTED):
+        xs, ys = s.xy(fig, f'{t} combined')
+        peaks += [f1(ys.max()), f0(xs[np.argmax(ys)])]
+    return [P24, *start, *peaks]
+
+
 CAPTION_NUMBERS = {5: _fig05, 6: _fig06, 7: _fig07, 8: _fig08, 9: _fig09, 10: _fig10,
-                   11: _fig11, 12: _fig12, 13: _fig13, 14: _fig14, 15: _fig15, 16: _fig16}
+                   11: _fig11, 12: _fig12, 13: _fig13, 14: _fig14, 15: _fig15, 16: _fig16,
+                   17: _fig17}
 
 
 @pytest.fixture(scope='module')
@@ -364,6 +377,12 @@ def test_captions_say_what_the_series_shows(committed):
         low = s.y('fig07_drag_viscous', f'{t} 24 psi')
         high = s.y('fig07_drag_viscous', f'{t} 40 psi')
         assert np.all(high[1:] > low[1:])
+    # Fig. 17: the combined law's drag above either law alone at every rolling speed.
+    for t in (BIAS, BELTED):
+        xs, combined = s.xy('fig17_drag_loss_laws', f'{t} combined')
+        alone = np.maximum(s.y('fig17_drag_loss_laws', f'{t} viscous'),
+                           s.y('fig17_drag_loss_laws', f'{t} structural'))
+        assert np.all(combined[xs > 0] > alone[xs > 0])
     # Fig. 9: at rest the bias ply's patch is longer and higher, at 100 mph the belted's.
     fig9 = {(t, v): s.xy('fig09_pressure_viscous', f'{t} {v} mph')
             for t in (BIAS, BELTED) for v in (REST, V100)}
