@@ -132,6 +132,11 @@ def test_outputs_made_on_the_workers_equal_those_made_here(cluster, reference, t
     for bag in expected_summary['bags']:
         assert {k: by_name[bag['name']][k] for k in keys} == {k: bag[k] for k in keys}
         assert by_name[bag['name']]['worker'].startswith('tcp://127.0.0.1:')
+    # The workers are fresh: each loaded the table for its first bag (west's too), not after.
+    loads = {}
+    for bag in summary['bags']:
+        loads.setdefault(bag['worker'], []).append(bag['table_loaded'])
+    assert len(loads) == 2 and all(v.count(True) == 1 for v in loads.values()), loads
 
 
 def events(client, name):

@@ -168,11 +168,12 @@ def run(task, progress=None):
     try:
         table, summary['table_loaded'] = lookup_table(task.lookup)
         result, rows, kept = _produce(task, table, progress)
-    except (BagError, TableError) as exc:
-        return failed(task, exc, time.perf_counter() - started)
-    except OSError as exc:           # a file the bag layer does not word (a full disk)
-        where = quote_path(exc.filename) + ': ' if exc.filename else ''
-        return failed(task, f'{where}{exc.strerror or exc}', time.perf_counter() - started)
+    except (BagError, TableError, OSError) as exc:
+        if isinstance(exc, OSError):   # a file the bag layer does not word (a full disk)
+            where = quote_path(exc.filename) + ': ' if exc.filename else ''
+            exc = f'{where}{exc.strerror or exc}'
+        summary.update(status='failed', error=str(exc), seconds=time.perf_counter() - started)
+        return summary
     summary.update(wheels=list(result['wheels']), messages_in=result['messages_in'],
                    messages_out=result['messages_out'], flagged=result['flagged'],
                    skipped=result['skipped'], table_rows=rows, kept_earlier_output=kept,
