@@ -225,7 +225,7 @@ def _run_single(args, task, stream):
     with Progress('process', quiet=args.quiet, stdout=stream) as bar:
         table = _load_table(task.lookup, bar.note)
         with _engine(args, [task], bar.note) as engine:
-            summary = next(engine.run([task]))
+            (summary,) = engine.run([task])
         if summary['status'] != 'ok':
             raise CliError(summary['error'])
         total = summary['messages_in'] + summary['messages_out']
