@@ -432,7 +432,7 @@ def _quotes(tires, s):
          critical),
         ('README.md', 'Past the critical speed ({:.0f} mph bias ply, {:.0f} mph belted, with',
          critical),
-        ('README.md', 'viscous (c̄ = {:g}, Eq. 55) or structural (section VII; g = {:.2f} is ours)',
+        ('README.md', 'viscous (c̄ = {:g}, Eq. 55), structural (section VII; g = {:.2f} is ours)',
          [bias.viscous_c_bar, bias.structural_g]),
         ('docs/model.md', 'the critical speed ({:.1f} mph bias ply, {:.1f} mph belted)',
          critical),
