@@ -481,3 +481,16 @@ def test_every_node_parameter_is_in_the_readme_table_and_the_shipped_params(sour
     for spec in SPECS:
         assert spec.name in rows, f'README parameter table lacks {spec.name}'
         assert spec.name in shared or spec.name in ('wheel_joint', 'frame_id'), spec.name
+
+
+def test_every_docs_page_lists_every_page_in_its_navigation(source_root):
+    """The line under each page's title links README and every docs page, itself in bold."""
+    pages = sorted(p.name for p in (source_root / 'docs').glob('*.md'))
+    for name in pages:
+        lines = (source_root / 'docs' / name).read_text().split('\n')
+        nav = ' '.join(lines[2:lines.index('', 2)])
+        links = set(re.findall(r'\]\(([^)]+)\)', nav))
+        assert '../README.md' in links, name
+        assert links == {'../README.md'} | (set(pages) - {name}), (
+            f'docs/{name} navigation lacks {sorted(set(pages) - {name} - links)}')
+        assert re.search(r'\*\*[^*]+\*\*', nav), f'docs/{name} does not mark itself'
