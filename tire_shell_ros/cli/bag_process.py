@@ -14,7 +14,7 @@ import os
 import pathlib
 import sys
 
-from tire_shell_ros.cli.bag_info import add_max_chunk_argument
+from tire_shell_ros.chunk_limit_option import add_max_chunk_argument
 from tire_shell_ros.cli.errors import CliError
 from tire_shell_ros.cli.loss_option import add_loss_argument
 
