@@ -233,15 +233,13 @@ def test_cli_loss_combined_and_a_refused_law(tmp_path):
 
 
 @pytest.mark.parametrize('tire', [BIAS, BELTED], ids=lambda t: t.name)
-def test_combined_table_accuracy_as_measured(tire):
+def test_combined_table_one_point_lookup_and_inverse_agree(tire):
     """
-    The combined law's default table against the solver at 20 000 random points.
+    The combined law's default table: its one-point lookup and its inverse agree with lookup.
 
-    Its edges pass θ0 at different deflections fore and aft (no closed form, ``branch_rule:
-    edge``), and the whole-law part interpolates across that kink (the forward edge hugs θ0
-    over a range of deflections): the issue-4 goal (load 0.5 %, drag 0.5 % or 0.5 N, pressure
-    0.5 %, edges 1e-3 rad) holds at 99 % of the points or more, the worst within 10x the goal
-    (measured: 99.25-100 %, worst 7x, docs/loss_laws.md).
+    Its accuracy against the solver is test_table_accuracy.py's, the goal at every point as
+    for the other laws. Its edges pass θ0 apart (``branch_rule: edge``): the one-point lookup
+    (numpy, not compiled, for this table) and the inverse (the bisection) take the same rows.
     """
     table = build_table(tire, COMBINED)
     assert table.header['branch_rule'] == 'edge' and table.header['loss']['name'] == COMBINED
@@ -253,19 +251,12 @@ def test_combined_table_accuracy_as_measured(tire):
     ref = solve(tire, o, h, p, loss=COMBINED)
     got = table.lookup(o, h, p)
     contact = ref.load_N > 0.0
-    assert np.all(got['load_N'][~contact] == 0.0) and np.all(got['load_N'][contact] > 0.0)
-    edge = np.maximum(np.abs(got['theta_fwd'] - ref.theta_fwd),
-                      np.abs(got['theta_aft'] - ref.theta_aft)) / 1e-3
-    load = np.abs(got['load_N'] - ref.load_N)[contact] / (5e-3 * ref.load_N[contact])
-    drag = np.abs(got['drag_N'] - ref.drag_N) / np.maximum(5e-3 * np.abs(ref.drag_N), 0.5)
-    for name, err in (('edge', edge), ('load', load), ('drag', drag)):
-        assert np.mean(err <= 1.0) >= 0.99, (name, np.mean(err <= 1.0))
-        assert err.max() <= 10.0, (name, err.max())
-    # The one-point lookup (numpy, not compiled, for this table) and the inverse agree with it.
     for k in range(0, n, 997):
         values, flags = table.lookup_values(float(o[k]), float(h[k]), float(p[k]))
-        assert values[table.fields.index('drag_N')] == pytest.approx(got['drag_N'][k],
-                                                                      rel=1e-12, abs=1e-12)
+        for field in ('drag_N', 'load_N', 'theta_fwd', 'theta_aft', 'max_pressure_Pa'):
+            assert values[table.fields.index(field)] == pytest.approx(
+                got[field][k], rel=1e-12, abs=1e-12), field
+        assert flags == got['flags'][k]
     loads = np.where(contact, ref.load_N, 0.0)[:200]
     back = table.deflection_for_load(loads[loads > 0], o[:200][loads > 0], p[:200][loads > 0])
     again = table.lookup(o[:200][loads > 0], back, p[:200][loads > 0])['load_N']
@@ -273,8 +264,45 @@ def test_combined_table_accuracy_as_measured(tire):
 
 
 def test_combined_table_layout():
-    """The structural law's five parts; outside θ0 the whole law (bench_loss_laws times it)."""
+    """
+    The structural law's five parts, each side part laid out as the viscous law's part.
+
+    Each side on each branch of |z̄| has its own contact onset and, below it where the viscous
+    term tilts Pθ, the virtual onset its sqrt coordinate starts from (bench_loss_laws times
+    the build).
+    """
     table = build_table(BIAS, COMBINED, GridSpec(n_omega=5, n_pressure=2, n_contact=8))
     assert sorted(table.parts) == ['aft_inner', 'aft_outer', 'fwd_inner', 'fwd_outer', 'rest']
-    assert table.header['side_parts']['fwd_outer']['branch'] == COMBINED
-    assert table.header['side_parts']['fwd_inner']['branch'] == 'combined_inner'
+    for name in ('fwd', 'aft'):
+        for branch in ('inner', 'outer'):
+            assert table.header['side_parts'][f'{name}_{branch}']['branch'] == (
+                f'combined_{branch}')
+            layout = table.header['part_layouts'][f'{name}_{branch}']
+            assert [s['name'] for s in layout['segments']] == ['no_contact', 'origin',
+                                                               'contact']
+            assert layout['boundaries'] == ['zero', 'contact_onset', 'virtual_onset', 'max']
+    # Rolling, the forward side's sqrt origin lies below its onset (the viscous tilt).
+    bounds = table.parts['fwd_inner'].boundaries[1:]
+    assert np.all(bounds[..., 2] < bounds[..., 1])
+
+
+def test_combined_table_where_only_the_whole_law_has_a_forward_edge():
+    """
+    Where the forward edge lies beyond θ0 but the outer branch has no contact at the axle.
+
+    Beyond θ0 the law's Pθ is the outer branch's, whose Pθ(0+) may be <= 0 there (the branch
+    alone, from θ = 0, has no edge): the ``fwd_outer`` part holds the branch's root beyond its
+    peak all the same (``table.side_roots``), so the lookup matches the solver there too.
+    """
+    for tire in (BIAS, BELTED):
+        law = law_for(tire, COMBINED)
+        o, h, p = np.meshgrid(np.linspace(30.0, 120.0, 150), np.linspace(0.0, 0.003, 150),
+                              np.linspace(1e5, 3.5e5, 3), indexing='ij')
+        whole = solve(tire, o, h, p, loss=law)
+        outer = solve(tire, o, h, p, loss=law.branch('outer'))
+        theta0 = np.arccos(1.0 - h / tire.outer_radius_m)
+        only = (whole.theta_fwd > theta0) & (outer.theta_fwd == 0.0)
+        assert only.sum() > 20
+        got = build_table(tire, COMBINED).lookup(o[only], h[only], p[only])
+        np.testing.assert_allclose(got['theta_fwd'], whole.theta_fwd[only], rtol=0, atol=1e-4)
+        np.testing.assert_allclose(got['load_N'], whole.load_N[only], rtol=1e-3)

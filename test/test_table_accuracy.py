@@ -2,8 +2,8 @@
 The default grid against the direct solve at random points inside the grid (not nodes).
 
 Goal (issue 4): load within 0.5 %, drag within 0.5 % or 0.5 N (the larger), max pressure within
-0.5 %, patch edges within 1e-3 rad, asserted at every point for both tires (README, Lookup
-table, for the measured margins over 10^6 points).
+0.5 %, patch edges within 1e-3 rad, asserted at every point for both tires and the three shipped
+loss laws (docs/lookup_table.md, for the measured margins over 10^6 points).
 """
 
 import functools
@@ -17,6 +17,7 @@ from tire_shell_ros.tire_file import load_tire
 
 POINTS = 20000
 TIRES = ['bias_ply_7.50x14', 'belted_7.50x14']
+LAWS = ['viscous', 'structural', 'combined']
 
 
 @functools.lru_cache(maxsize=None)
@@ -69,21 +70,75 @@ def assert_contact_and_flags(e):
     assert np.all(missing == 0)
 
 
+def kink_deflections(tire, loss, omega, p, side, count, scan=400):
+    """
+    Deflections [m] where one side's edge passes θ0 (a kinked law): the first ``count``.
+
+    There z̄ = 0 (Eq. 24), and the edge lies beyond θ0 exactly where Pθ(θ0) > 0: a scan of
+    Pθ(θ0) over θ0 up to 0.5 rad brackets each sign change, bisection refines it. NaN where a
+    point has fewer crossings.
+    """
+    from tire_shell_ros.model import contact_patch, law_for
+    from tire_shell_ros.model.groups import dimensionless_groups
+    law = law_for(tire, loss)
+    g = dimensionless_groups(tire, omega, p)
+    KA = np.full(np.shape(omega), float(tire.KA))
+    offset = contact_patch.static_offset(g['WA'], KA, g['PA'])
+    coeffs = law.coefficients(np.asarray(omega), g)
+
+    def level(theta0):
+        # At u = θ0 both branches agree (z̄ = 0); the inner one keeps |z̄| off its kink.
+        return contact_patch.side_pressure(theta0, side, np.cos(theta0), g['WA'], KA, offset,
+                                           coeffs, law.branch('inner'))
+
+    grid = np.linspace(1e-6, 0.5, scan)
+    values = np.array([level(np.full(np.shape(omega), t)) for t in grid])
+    change = np.diff(np.sign(values), axis=0) != 0
+    roots = []
+    for k in range(count):
+        # The k-th sign change along the scan, per point.
+        count = np.cumsum(change, axis=0)
+        at = np.argmax(count == k + 1, axis=0)
+        found = (count[-1] >= k + 1)
+        lo, hi = grid[at], grid[np.minimum(at + 1, scan - 1)]
+        sign_lo = np.sign(values[at, np.arange(values.shape[1])])
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            same = np.sign(level(mid)) == sign_lo
+            lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+        roots.append(np.where(found, tire.outer_radius_m * (1.0 - np.cos(0.5 * (lo + hi))),
+                              np.nan))
+    return roots
+
+
 def features(table, tire, loss, omega, p):
-    """Deflections [m] where fields bend fastest: onsets (and the structural law's kink)."""
+    """
+    Deflections [m] where fields bend fastest, each with whether to crowd both sides of it.
+
+    The onset(s), and for a kinked law where an edge passes θ0: the structural law's H_k
+    (both edges at once, closed form), the combined law's forward and aft crossings (NaN
+    where a point has none).
+    """
     from tire_shell_ros.model.groups import dimensionless_groups
     from tire_shell_ros.model.solve import structural_kink_cos_theta0
     from tire_shell_ros.table.build import _onset_raw
-    out = [np.maximum(table.onset_deflection(omega, p), 0.0)]
+    out = [(np.maximum(table.onset_deflection(omega, p), 0.0), False)]
+    if loss in ('structural', 'combined'):
+        out.append((_onset_raw(tire, omega, p, loss, side=-1), False))
     if loss == 'structural':
-        out.append(_onset_raw(tire, omega, p, loss, side=-1))
         g = dimensionless_groups(tire, omega, p)
-        out.append(tire.outer_radius_m * (1.0 - structural_kink_cos_theta0(
-            g['WA'], tire.KA, g['PA'])))
+        out.append((tire.outer_radius_m * (1.0 - structural_kink_cos_theta0(
+            g['WA'], tire.KA, g['PA'])), True))
+    if loss == 'combined':
+        # Pθ(θ0) is concave in tan θ0, and the viscous term lifts it forward and lowers it
+        # aft: two crossings at most forward (where the edge dips back inside), one aft.
+        for side, count in ((+1, 2), (-1, 1)):
+            out += [(root, True) for root in kink_deflections(tire, loss, omega, p, side,
+                                                              count)]
     return out
 
 
-@pytest.mark.parametrize('loss', ['viscous', 'structural'])
+@pytest.mark.parametrize('loss', LAWS)
 @pytest.mark.parametrize('tire_name', TIRES)
 def test_default_grid_meets_the_accuracy_goal(tire_name, loss):
     tire, table = default_grid(tire_name, loss)
@@ -92,26 +147,31 @@ def test_default_grid_meets_the_accuracy_goal(tire_name, loss):
     assert_contact_and_flags(e)
 
 
-@pytest.mark.parametrize('loss', ['viscous', 'structural'])
+@pytest.mark.parametrize('loss', LAWS)
 @pytest.mark.parametrize('tire_name', TIRES)
 def test_default_grid_meets_the_goal_next_to_onsets_and_kink(tire_name, loss):
-    # Random points crowded into the 0.5 mm above (and for the kink, either side of) each
-    # deflection where a field bends: the onset(s), the structural law's θ0 crossing.
+    # Random points crowded into the 0.5 mm above (and for a kink, either side of) each
+    # deflection where a field bends: the onset(s), where an edge passes θ0.
     tire, table = default_grid(tire_name, loss)
     rng = np.random.default_rng(13)
     n = POINTS // 2
     omega = rng.uniform(*table.omega_range, n)
     p = rng.uniform(*table.pressure_range, n)
-    for k, base in enumerate(features(table, tire, loss, omega, p)):
+    crowded = []
+    for base, both_sides in features(table, tire, loss, omega, p):
         step = rng.uniform(0.0, 5e-4, n) ** 2 / 5e-4
-        sign = rng.choice([-1.0, 1.0], n) if k == 2 else 1.0
-        H = np.clip(base + sign * step, *table.deflection_range)
-        ref = solve(tire, omega, H, p, loss=loss).as_dict()
-        got = table.lookup(omega, H, p)
+        sign = rng.choice([-1.0, 1.0], n) if both_sides else 1.0
+        keep = np.isfinite(base)
+        H = np.clip(base + sign * step, *table.deflection_range)[keep]
+        ref = solve(tire, omega[keep], H, p[keep], loss=loss).as_dict()
+        got = table.lookup(omega[keep], H, p[keep])
         e = {'ref': ref, 'got': got, **dict(zip(('load', 'drag', 'pmax', 'edge'),
                                                 scaled_errors(ref, got)))}
         assert_goal(e)
         assert_contact_and_flags(e)
+        crowded.append(int(keep.sum()))
+    # Every feature was crowded (the combined law's crossings at the points that have them).
+    assert min(crowded) > 0, crowded
 
 
 def test_structural_rest_part_answers_at_rest_exactly():

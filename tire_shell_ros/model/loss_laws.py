@@ -317,8 +317,14 @@ class CombinedLaw(StructuralLaw):
         # the deflection or pressure: solved once per distinct Ω (a table's rows share few).
         cwa, gka = coeffs
         WA, KA, cwa, gka = np.broadcast_arrays(WA, KA, cwa, gka)
-        keys = np.stack([np.ravel(a) for a in (WA, KA, cwa, gka)], axis=1)
-        unique, index = np.unique(keys, axis=0, return_inverse=True)
+        flat = [np.ravel(a) for a in (WA, KA, cwa, gka)]
+        # Distinct WA first (a 1-D sort, fast); the rows of one WA share the other keys too
+        # wherever the keys depend on Ω alone, else the distinct rows of all four keys.
+        _, first, index = np.unique(flat[0], return_index=True, return_inverse=True)
+        if all(np.array_equal(a, a[first][index], equal_nan=True) for a in flat[1:]):
+            unique = np.stack([a[first] for a in flat], axis=1)
+        else:
+            unique, index = np.unique(np.stack(flat, axis=1), axis=0, return_inverse=True)
         index = np.ravel(index)
         u_wa, u_ka, u_cwa, u_gka = unique.T
         return tuple(

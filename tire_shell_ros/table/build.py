@@ -42,6 +42,7 @@ from tire_shell_ros.model.loss_laws import INNER, LossLaw, OUTER
 from tire_shell_ros.model.loss_registry import law_class
 from tire_shell_ros.model.solve import contact_onset_cos_theta0, virtual_onset_cos_theta0
 from tire_shell_ros.quoting import quote
+from tire_shell_ros.table import side_roots
 from tire_shell_ros.table.grid import (
     fill_empty_no_contact,
     GridPart,
@@ -156,7 +157,7 @@ class GridSpec:
         law = loss_law if isinstance(loss_law, LossLaw) else _law_class(loss_law)
         rest = part(2, both) if law.jumps_at_rest else 0
         if law.kinked:
-            return 4 * part(self.n_omega, side) + rest
+            return 4 * part(self.n_omega, both if law.kink_rule == 'edge' else side) + rest
         return part(self.n_omega, both) + rest
 
     def as_dict(self):
@@ -275,17 +276,7 @@ def _two_sided_limits(tire, omega, pressure, loss, h_max, solve_fn):
 
 
 def _side_law(law, branch):
-    """
-    Return the law a side part solves: the branch (``kink_rule`` 'edge': the whole law outside).
-
-    Where the combined law's edge lies beyond θ0 its patch pressure is the inner branch's up to
-    θ0 and the outer branch's after it; the outer branch alone (+z̄ from θ = 0) loses the
-    contact at the axle that the viscous tilt keeps at low speed. The whole law is right there
-    (and equal to the inner branch where its edge is inside θ0). Its onset: at H >= 0 the
-    inner branch's (z̄ < 0 at the axle), below 0 the outer one's (z̄ > 0 there).
-    """
-    if branch == OUTER and law.kink_rule == 'edge':
-        return law
+    """Return the law a side part solves: the law on that branch of |z̄|."""
     return law.branch(branch)
 
 
@@ -307,15 +298,69 @@ def _side_limits(tire, law, omega, pressure, side, branch, h_max, solve_fn):
         return np.asarray(getattr(sol, edge)) > 0.0
 
     raw = _onset_raw(tire, omega, pressure, law, side=sign)
-    if branch_law is law:
-        inner = _onset_raw(tire, omega, pressure, law, side=side)
-        raw = np.where(inner >= 0.0, inner, raw)
     raw, above, below = _verified_onset(raw, h_max, guard, contact)
     zero, full_max = np.zeros(raw.shape), np.full(raw.shape, h_max)
     boundaries = np.stack([zero, raw, full_max], axis=-1)
     lower = np.stack([zero, above], axis=-1)
     upper = np.stack([below, full_max], axis=-1)
     return boundaries, lower, upper
+
+
+def _patch_groups(tire, law, omega, pressure):
+    """WA, KA, ``static_offset`` and the law's coefficients at (Ω, p0) (arrays of one shape)."""
+    groups = dimensionless_groups(tire, omega, pressure)
+    shape = np.broadcast(omega, pressure).shape
+    WA = np.broadcast_to(groups['WA'], shape)
+    KA = np.full(shape, float(tire.KA))
+    coeffs = tuple(np.broadcast_to(c, shape) for c in law.coefficients(
+        np.broadcast_to(omega, shape), groups))
+    offset = contact_patch.static_offset(WA, KA, np.broadcast_to(groups['PA'], shape))
+    return WA, KA, offset, coeffs
+
+
+def _edge_rule_limits(tire, law, omega, pressure, side, branch, h_max, solve_fn):
+    """
+    Kinked law read by its edges (``kink_rule`` 'edge'): boundaries [0, onset, origin, H_max].
+
+    The layout of the viscous law's part (``segment_layout('both')``), per side and branch
+    (``side_roots``): the patch's sqrt coordinate starts at the branch's virtual onset, below
+    the closed-form onset where the viscous term tilts Pθ forward. An inner part opens at its
+    closed-form onset (the law's edge is 0 below it); an outer part holds the branch's
+    down-crossing from its virtual onset on (the law's edge where it lies beyond θ0, wherever
+    the inner branch has contact). Also returns u*, where the side's Pθ peaks.
+    """
+    guard = ONSET_GUARD * tire.outer_radius_m
+    a0 = tire.outer_radius_m
+    branch_law = _side_law(law, branch)
+    WA, KA, offset, coeffs = _patch_groups(tire, law, omega, pressure)
+    args = (WA, KA, offset, coeffs, branch_law)
+    u_star = side_roots.peak_angle(side, *args)
+    origin = a0 * (1.0 - side_roots.virtual_onset_cos(u_star, side, *args))
+    # Finite and above -a0 (cos θ0 <= 2): G_b(u*) <= 0 would mean contact at every H.
+    origin = np.where(np.isfinite(origin) & (origin > -a0), origin, -a0)
+    # Where the side's peak lies past the axle, its edges start at θ = 0 (Pθ(0) = 0).
+    u_star = np.maximum(u_star, 0.0)
+    if branch == OUTER:
+        raw = a0 * (1.0 - side_roots.virtual_onset_cos(u_star, side, *args))
+        raw = np.where(np.isfinite(raw) & (raw > -a0), raw, -a0)
+
+        def contact(h):
+            return side_roots.has_root(u_star, side, 1.0 - h / a0, *args)
+    else:
+        raw = _onset_raw(tire, omega, pressure, law, side=side)
+        edge = 'theta_fwd' if side > 0 else 'theta_aft'
+
+        def contact(h):
+            sol = solve_fn(tire, omega, h, pressure, loss=branch_law, below_flat=True)
+            return np.asarray(getattr(sol, edge)) > 0.0
+
+    raw, above, below = _verified_onset(raw, h_max, guard, contact)
+    zero, full_max = np.zeros(raw.shape), np.full(raw.shape, h_max)
+    origin = np.minimum(origin, raw)
+    boundaries = np.stack([zero, raw, origin, full_max], axis=-1)
+    lower = np.stack([zero, above, above], axis=-1)
+    upper = np.stack([below, above, full_max], axis=-1)
+    return boundaries, lower, upper, u_star
 
 
 def segment_layout(kind, spec):
@@ -381,11 +426,18 @@ def _build_side_part(tire, law, side, branch, omega_nodes, omega_eval, pressure_
     axle and lower it behind, so the forward side holds the peak).
     """
     o, p = np.broadcast_arrays(omega_eval[:, None], pressure_nodes[None, :])
-    boundaries, lower, upper = _side_limits(tire, law, o, p, side, branch, h_max, solve_fn)
-    _names, nodes, maps, _bounds = segment_layout('side', spec)
-    H, t_nom, t_eval, sol = _solve_rows(tire, _side_law(law, branch), omega_eval,
-                                        pressure_nodes, boundaries, lower, upper, nodes, maps,
-                                        solve_fn)
+    edge_rule = law.kink_rule == 'edge'
+    if edge_rule:
+        boundaries, lower, upper, u_star = _edge_rule_limits(tire, law, o, p, side, branch,
+                                                             h_max, solve_fn)
+    else:
+        boundaries, lower, upper = _side_limits(tire, law, o, p, side, branch, h_max,
+                                                solve_fn)
+    _names, nodes, maps, _bounds = segment_layout(part_kind(SIDE_NAMES[side, branch], law),
+                                                  spec)
+    branch_law = _side_law(law, branch)
+    H, t_nom, t_eval, sol = _solve_rows(tire, branch_law, omega_eval, pressure_nodes,
+                                        boundaries, lower, upper, nodes, maps, solve_fn)
     fields = {f: np.array(getattr(sol, f), dtype=float) for f in STORED_FIELDS}
     for name in SIDE_FIELDS[-side]:
         fields[name] = np.zeros(H.shape)
@@ -393,21 +445,25 @@ def _build_side_part(tire, law, side, branch, omega_nodes, omega_eval, pressure_
     p0 = pressure_nodes[None, :, None]
     a, width = tire.structural_radius_m, tire.width_m
     cos0 = 1.0 - H / tire.outer_radius_m
-    fields['load_N'] = p0 * a * width * theta                               # Eq. 53
-    fields['moment_Nm'] = side * 0.5 * p0 * a * a * width * theta**2        # Eq. 53
-    fields['drag_N'] = fields['moment_Nm'] / (tire.outer_radius_m * cos0)
     groups = dimensionless_groups(tire, o[..., None], p0)
     WA, PA = np.broadcast_arrays(groups['WA'], groups['PA'], H)[:2]
     KA = np.full(H.shape, float(tire.KA))
     coeff = tuple(np.broadcast_to(c, H.shape) for c in law.coefficients(
         np.broadcast_to(o[..., None], H.shape), groups))
     offset = contact_patch.static_offset(WA, KA, PA)
+    if edge_rule and branch == OUTER:
+        _down_crossing_rows(tire, side, sol, fields, (np.broadcast_to(u_star[..., None],
+                                                                      H.shape), cos0, WA, KA,
+                                                      offset, coeff, branch_law, PA))
+    fields['load_N'] = p0 * a * width * theta                               # Eq. 53
+    fields['moment_Nm'] = side * 0.5 * p0 * a * a * width * theta**2        # Eq. 53
+    fields['drag_N'] = fields['moment_Nm'] / (tire.outer_radius_m * cos0)
     if law.peak_at_axle:
         peak = contact_patch.side_pressure(np.zeros(H.shape), 1.0, cos0, WA, KA, offset, coeff,
                                            law.branch(INNER))
     else:
         peak = contact_patch.max_side_pressure(fields['theta_fwd'], 1.0, cos0, WA, KA, offset,
-                                               coeff, law)
+                                               coeff, branch_law if edge_rule else law)
     fields['max_pressure_Pa'] = np.where(theta > 0.0,
                                          p0 + tire.shell_pressure_scale_Pa * peak, 0.0)
     values = np.stack([fields[f] for f in STORED_FIELDS], axis=-1)
@@ -419,9 +475,35 @@ def _build_side_part(tire, law, side, branch, omega_nodes, omega_eval, pressure_
     return part, int(H.size)
 
 
+def _down_crossing_rows(tire, side, sol, fields, rows):
+    """
+    Give an outer part's rows the branch's down-crossing where ``solve`` found no edge.
+
+    There the branch's Pθ(0±) <= 0 but Pθ(u*) > 0 (``side_roots``): the edge, its x (Eq. 53's
+    axle height times tan θ) and its shear (Eq. 52), in place in ``fields``.
+    """
+    u_star, cos0, WA, KA, offset, coeff, branch_law, PA = rows
+    name, x_name, shear_name = SIDE_FIELDS[side]
+    theta = fields[name]
+    need = (theta == 0.0) & side_roots.has_root(u_star, side, cos0, WA, KA, offset, coeff,
+                                                branch_law)
+    if not need.any():
+        return
+    pick = [np.asarray(x)[need] for x in (u_star, cos0, WA, KA, offset)]
+    root = side_roots.down_crossing(pick[0], side, *pick[1:], tuple(c[need] for c in coeff),
+                                    branch_law)
+    decay = sol.decay_d if side > 0 else sol.decay_d_aft
+    wave = sol.wavenumber_fwd if side > 0 else sol.wavenumber_aft
+    theta[need] = root
+    fields[x_name][need] = side * tire.outer_radius_m * pick[1] * np.tan(root)
+    fields[shear_name][need] = side_roots.edge_shear(tire, root, pick[1], decay[need],
+                                                     wave[need], pick[2], pick[3], PA[need])
+
+
 # A kinked law's parts: (name, side, branch).
 SIDE_PARTS = (('fwd_inner', +1, INNER), ('aft_inner', -1, INNER), ('fwd_outer', +1, OUTER),
               ('aft_outer', -1, OUTER))
+SIDE_NAMES = {(side, branch): name for name, side, branch in SIDE_PARTS}
 
 
 def build_table(tire, loss_law=None, spec=None, *, progress=None, solve_fn=solve):
@@ -477,22 +559,29 @@ def build_table(tire, loss_law=None, spec=None, *, progress=None, solve_fn=solve
     return make_table(header, tire, parts)
 
 
-def part_kind(name):
-    """Deflection layout of a part: ``'side'`` (one side of the structural law) or ``'both'``."""
-    return 'side' if name in {n for n, _s, _b in SIDE_PARTS} else 'both'
+def part_kind(name, law):
+    """
+    Deflection layout of a part: ``'side'`` (one side of the structural law) or ``'both'``.
+
+    A side part of a law read by its edges (``kink_rule`` 'edge', combined) has the viscous
+    part's layout: its sqrt origin, the branch's virtual onset, is a boundary of its own.
+    """
+    if name in SIDE_NAMES.values() and law.kink_rule != 'edge':
+        return 'side'
+    return 'both'
 
 
 def make_header(tire, loss_law, spec, parts, version, build_seconds, node_count):
     """Return the self-describing JSON header (the checksum is added when saving)."""
     first = parts['rolling'] if 'rolling' in parts else parts['fwd_inner']
+    law = loss_law
     layouts = {}
     for name, part in parts.items():
-        names, _nodes, _maps, bounds = segment_layout(part_kind(name), spec)
+        names, _nodes, _maps, bounds = segment_layout(part_kind(name, law), spec)
         layouts[name] = {
             'segments': [{'name': n, 'map': m, 'nodes': k}
                          for n, m, k in zip(names, part.segment_maps, part.segment_nodes)],
             'boundaries': list(bounds)}
-    law = loss_law
     extra = {'loss': law.describe()}
     if law.kinked and law.kink_rule == 'edge':
         extra['branch_rule'] = 'edge'

@@ -418,9 +418,8 @@ class TireTable:
         """
         ``deflection_for_load`` by a vectorized bisection on the interpolated load (numpy).
 
-        The answer without numba, and the baseline the compiled inverse is measured and
-        checked against: ``iterations`` steps halve the bracket from the onset to the largest
-        deflection (48: ~1e-16 m); the upper end is returned.
+        The answer without numba, the baseline the compiled inverse is checked against
+        (``bisection.deflection_for_load``).
         """
         return bisection.deflection_for_load(self, load_N, omega_rad_s, pressure_Pa,
                                              return_flags=return_flags, iterations=iterations)
@@ -437,8 +436,7 @@ class TireTable:
                 f"({part.n_p} nodes)")
 
 
-# SidedTable: taken from the aft part; load, moment and drag are the sum of both parts; the
-# rest from the forward part.
+# SidedTable: from the aft part; the sum of both parts; the rest from the forward part.
 AFT_FIELDS = ('theta_aft', 'x_aft_m', 'shear_aft_N')
 SUMMED_FIELDS = ('load_N', 'drag_N', 'moment_Nm')
 
@@ -460,10 +458,9 @@ class SidedTable(TireTable):
     from its inner part at H >= H_k and its outer part below (H_k in closed form at the query),
     then adds the sides' shares of Eq. 53 (load, moment, drag) and takes everything else from
     the forward part. At Ω = 0 exactly the structural law has no loss: the two-sided ``rest``
-    part answers, as in ``TireTable``. The combined law's edges pass θ0 apart, with no closed
-    form (header ``branch_rule: edge``): a side is then the outer part's where the inner part's
-    edge lies beyond θ0 (the two branches agree up to θ0); its scalar lookup and inverse run in
-    numpy (``lookup_values_stepwise``, the bisection), the compiled ones knowing H_k only.
+    part answers, as in ``TireTable``. The combined law's edges pass θ0 apart (header
+    ``branch_rule: edge``): a side is the outer part's where the inner part's edge lies beyond
+    θ0; its scalar lookup and inverse run in numpy (the compiled ones know H_k only).
 
     Same interface as ``TireTable``; ``rolling`` is the ``fwd_inner`` part (its axes, and its
     onset boundary is where the patch appears) and ``parts`` holds all five.
@@ -484,6 +481,7 @@ class SidedTable(TireTable):
         self._wa_per_omega2, self._pa_per_pa = float(unit['WA']), float(unit['PA'])
         self._ka = float(tire.KA)
         self._edges = (self.fields.index('theta_fwd'), self.fields.index('theta_aft'))
+        self._peak = self.fields.index('max_pressure_Pa')
         # The compiled point and inverse know the closed-form kink only.
         self.edge_rule = header.get('branch_rule') == 'edge'
         self.compiled = not self.edge_rule
@@ -495,6 +493,19 @@ class SidedTable(TireTable):
             return below, below
         theta0 = np.arccos(np.clip(1.0 - h / self.a0, -1.0, 1.0))
         return fwd[..., self._edges[0]] > theta0, aft[..., self._edges[1]] > theta0
+
+    def _outer_row(self, outer, inner):
+        """
+        Return a side's row where its edge lies beyond θ0: the outer part's (``outer``, rows).
+
+        For the edge rule with the larger maximum pressure of the two parts (each its branch's
+        own, ``build``): Pθ is the inner branch's up to θ0 and the outer one's beyond, each the
+        larger on its own range. Only the forward side's maximum is read.
+        """
+        if self.edge_rule:
+            k = self._peak
+            outer[..., k] = np.maximum(outer[..., k], inner[..., k])
+        return outer
 
     def kink_deflection(self, omega: float | NDArray[np.float64],
                         pressure: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
@@ -514,8 +525,9 @@ class SidedTable(TireTable):
                                             (f_cell, a_cell), outer):
             index = np.nonzero(where)[0]
             if index.size:
-                rows[index], cells[index] = self._evaluate(self.parts[name], o[index],
-                                                           h[index], p[index])
+                values, cells[index] = self._evaluate(self.parts[name], o[index], h[index],
+                                                      p[index])
+                rows[index] = self._outer_row(values, rows[index])
         fwd[:, self._aft] = aft[:, self._aft]
         fwd[:, self._summed] += aft[:, self._summed]
         # NO_CONTACT only where neither side has a patch; every other flag from either side.
@@ -531,7 +543,8 @@ class SidedTable(TireTable):
         aft, a_cell = self._point(self.parts['aft_inner'], *point)
         outer_f, outer_a = self._outer_sides(omega, deflection, pressure, fwd, aft)
         if outer_f:
-            fwd, f_cell = self._point(self.parts['fwd_outer'], *point)
+            outer, f_cell = self._point(self.parts['fwd_outer'], *point)
+            fwd = self._outer_row(outer, fwd)
         if outer_a:
             aft, a_cell = self._point(self.parts['aft_outer'], *point)
         row = fwd
