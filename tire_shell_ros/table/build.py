@@ -18,9 +18,12 @@ The builder knows no law by name: it asks the law (``model.loss_laws.LossLaw``).
 law (|z̄|: structural, combined) gets the four side parts, any other one the viscous layout
 (with the virtual onset where the law is ``shape_proportional``, else from the onset), and a
 law that ``jumps_at_rest`` the ``rest`` part; onsets come from the law's ``axle_coefficient``.
-A kinked law with a z̄' term (combined) has edges that pass θ0 at different deflections fore
-and aft, with no closed form: its table's header says ``branch_rule: edge`` (each side from its
-inner part unless that edge lies beyond θ0, ``lookup.SidedTable``).
+A kinked law whose edges pass θ0 at different deflections fore and aft, with no closed form
+(``kink_rule`` 'edge': combined), has ``branch_rule: edge`` in its header (each side from its
+inner part unless that edge lies beyond θ0, ``lookup.SidedTable``), and each side part the
+viscous layout: sqrt from that branch's virtual onset (``side_roots``), the outer parts holding
+the branch's root beyond its peak from there on, where the branch alone may have no contact at
+the axle.
 
 Onsets come from the model's closed forms (Pθ(0±) is linear in cos θ0), kept unclamped so that
 their cubic interpolation in Ω stays exact where they cross H = 0; below 0 a patch segment's
@@ -422,8 +425,9 @@ def _build_side_part(tire, law, side, branch, omega_nodes, omega_eval, pressure_
     The maximum pressure: for a law whose peak is at the axle (``peak_at_axle``, structural)
     Pθ(0+) of the inner branch wherever there is contact (the forward side's value there
     exceeding the aft's by 2·g·KA·(1 - cos θ0)); else the forward side's maximum of Pθ up to
-    its edge, on the whole law as ``solve`` takes it (the law's terms raise Pθ ahead of the
-    axle and lower it behind, so the forward side holds the peak).
+    its edge (the law's terms raise Pθ ahead of the axle and lower it behind, so the forward
+    side holds the peak), on the whole law as ``solve`` takes it, or for the edge rule on the
+    part's branch (a lookup beyond θ0 takes the larger of the two branches', ``SidedTable``).
     """
     o, p = np.broadcast_arrays(omega_eval[:, None], pressure_nodes[None, :])
     edge_rule = law.kink_rule == 'edge'
