@@ -9,6 +9,7 @@ directly (the model takes a law object as it takes a name), so no entry point is
 
 import json
 import pathlib
+import struct
 import subprocess
 import sys
 
@@ -28,7 +29,14 @@ from tire_shell_ros.model import (
 )
 from tire_shell_ros.model.loss_laws import LossLaw, ViscousLaw
 from tire_shell_ros.model.loss_registry import check_name, law_class
-from tire_shell_ros.table import build_table, cache_path, GridSpec
+from tire_shell_ros.table import (
+    bisection,
+    build_table,
+    cache_path,
+    GridSpec,
+    inverse_kernel,
+    point_kernel,
+)
 from tire_shell_ros.tire_file import load_tire, tire_from_dict, tire_to_dict, TireFileError
 
 BIAS = load_tire('bias_ply_7.50x14')
@@ -232,35 +240,66 @@ def test_cli_loss_combined_and_a_refused_law(tmp_path):
         float(solve(BIAS, 40.0, 0.02, loss=COMBINED).drag_N), rel=1e-12)
 
 
-@pytest.mark.parametrize('tire', [BIAS, BELTED], ids=lambda t: t.name)
-def test_combined_table_one_point_lookup_and_inverse_agree(tire):
-    """
-    The combined law's default table: its one-point lookup and its inverse agree with lookup.
+@pytest.fixture(scope='module', params=[BIAS, BELTED], ids=lambda t: t.name)
+def combined_table(request):
+    """Return the combined law's default table (its accuracy is test_table_accuracy.py's)."""
+    return build_table(request.param, COMBINED)
 
-    Its accuracy against the solver is test_table_accuracy.py's, the goal at every point as
-    for the other laws. Its edges pass θ0 apart (``branch_rule: edge``): the one-point lookup
-    (numpy, not compiled, for this table) and the inverse (the bisection) take the same rows.
+
+def _bits(values):
+    return [struct.pack('<d', float(v)) for v in values]
+
+
+@pytest.mark.skipif(not (point_kernel.available() and inverse_kernel.available()),
+                    reason='numba not installed')
+def test_combined_table_compiled_point_and_inverse(combined_table, monkeypatch):
     """
-    table = build_table(tire, COMBINED)
+    The compiled one-point lookup and inverse serve the combined table, with lookup's numbers.
+
+    Its edges pass θ0 apart (``branch_rule: edge``): each side takes the larger (forward) or
+    the smaller (aft) of its two parts' edges. The one-point lookup is the scalar and the
+    vector lookup's, bit for bit; the inverse is the bisection's to four bisection widths
+    and gives the load back; neither falls back to its stepwise or bisection path.
+    """
+    table = combined_table
     assert table.header['branch_rule'] == 'edge' and table.header['loss']['name'] == COMBINED
     rng = np.random.default_rng(11)
-    n = 20000
+    n = 3000
     o = rng.uniform(*table.omega_range, n)
     h = rng.uniform(*table.deflection_range, n)
     p = rng.uniform(*table.pressure_range, n)
-    ref = solve(tire, o, h, p, loss=COMBINED)
     got = table.lookup(o, h, p)
-    contact = ref.load_N > 0.0
-    for k in range(0, n, 997):
-        values, flags = table.lookup_values(float(o[k]), float(h[k]), float(p[k]))
-        for field in ('drag_N', 'load_N', 'theta_fwd', 'theta_aft', 'max_pressure_Pa'):
-            assert values[table.fields.index(field)] == pytest.approx(
-                got[field][k], rel=1e-12, abs=1e-12), field
-        assert flags == got['flags'][k]
-    loads = np.where(contact, ref.load_N, 0.0)[:200]
-    back = table.deflection_for_load(loads[loads > 0], o[:200][loads > 0], p[:200][loads > 0])
-    again = table.lookup(o[:200][loads > 0], back, p[:200][loads > 0])['load_N']
-    np.testing.assert_allclose(again, loads[loads > 0], rtol=1e-9)
+    # Both parts of each side answer somewhere: edges beyond θ0 (outer) and inside (inner).
+    for edge in ('theta_fwd', 'theta_aft'):
+        beyond = got[edge] > got['theta0']
+        assert beyond.mean() > 0.05 and (~beyond & (got[edge] > 0.0)).mean() > 0.05, edge
+
+    def refused(*_args, **_kwargs):
+        raise AssertionError('the compiled path must answer')
+
+    monkeypatch.setattr(point_kernel, 'lookup_values_stepwise', refused)
+    monkeypatch.setattr(bisection, 'deflection_for_load', refused)
+    for k in range(n):
+        point = (float(o[k]), float(h[k]), float(p[k]))
+        values, flags = table.lookup_values(*point)
+        one = table.lookup(*point)
+        assert flags == int(one['flags']) == int(got['flags'][k]), point
+        assert _bits(values) == _bits(one[f] for f in table.value_fields), point
+        assert _bits(values) == _bits(got[f][k] for f in table.value_fields), point
+    onset = np.minimum(table.onset_deflection(o, p), table.deflection_range[1])
+    smallest = table.lookup(o, onset, p)['load_N']
+    largest = table.lookup(o, table.deflection_range[1], p)['load_N']
+    target = smallest + (largest - smallest) * rng.uniform(1e-9, 1.0, n)
+    answer, answer_flags = table.deflection_for_load(target, o, p, return_flags=True)
+    monkeypatch.undo()
+    bisected, bisected_flags = table._deflection_for_load_bisection(target, o, p,
+                                                                    return_flags=True)
+    np.testing.assert_array_equal(answer_flags, bisected_flags)
+    width = (table.deflection_range[1] - table.deflection_range[0]) * 2.0**-46
+    np.testing.assert_allclose(answer, bisected, rtol=0.0, atol=width)
+    inside = (target > smallest) & (target > 0.0)
+    back = table.lookup(o, answer, p)['load_N'][inside]
+    np.testing.assert_allclose(back, target[inside], rtol=1e-9)
 
 
 def test_combined_table_layout():
@@ -286,7 +325,7 @@ def test_combined_table_layout():
     assert np.all(bounds[..., 2] < bounds[..., 1])
 
 
-def test_combined_table_where_only_the_whole_law_has_a_forward_edge():
+def test_combined_table_where_only_the_whole_law_has_a_forward_edge(combined_table):
     """
     Where the forward edge lies beyond θ0 but the outer branch has no contact at the axle.
 
@@ -294,15 +333,15 @@ def test_combined_table_where_only_the_whole_law_has_a_forward_edge():
     alone, from θ = 0, has no edge): the ``fwd_outer`` part holds the branch's root beyond its
     peak all the same (``table.side_roots``), so the lookup matches the solver there too.
     """
-    for tire in (BIAS, BELTED):
-        law = law_for(tire, COMBINED)
-        o, h, p = np.meshgrid(np.linspace(30.0, 120.0, 150), np.linspace(0.0, 0.003, 150),
-                              np.linspace(1e5, 3.5e5, 3), indexing='ij')
-        whole = solve(tire, o, h, p, loss=law)
-        outer = solve(tire, o, h, p, loss=law.branch('outer'))
-        theta0 = np.arccos(1.0 - h / tire.outer_radius_m)
-        only = (whole.theta_fwd > theta0) & (outer.theta_fwd == 0.0)
-        assert only.sum() > 20
-        got = build_table(tire, COMBINED).lookup(o[only], h[only], p[only])
-        np.testing.assert_allclose(got['theta_fwd'], whole.theta_fwd[only], rtol=0, atol=1e-4)
-        np.testing.assert_allclose(got['load_N'], whole.load_N[only], rtol=1e-3)
+    tire = combined_table.tire
+    law = law_for(tire, COMBINED)
+    o, h, p = np.meshgrid(np.linspace(30.0, 120.0, 150), np.linspace(0.0, 0.003, 150),
+                          np.linspace(1e5, 3.5e5, 3), indexing='ij')
+    whole = solve(tire, o, h, p, loss=law)
+    outer = solve(tire, o, h, p, loss=law.branch('outer'))
+    theta0 = np.arccos(1.0 - h / tire.outer_radius_m)
+    only = (whole.theta_fwd > theta0) & (outer.theta_fwd == 0.0)
+    assert only.sum() > 20
+    got = combined_table.lookup(o[only], h[only], p[only])
+    np.testing.assert_allclose(got['theta_fwd'], whole.theta_fwd[only], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(got['load_N'], whole.load_N[only], rtol=1e-3)

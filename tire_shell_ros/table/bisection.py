@@ -1,9 +1,8 @@
 """
 The table's inverse by a vectorized bisection on the interpolated load (numpy).
 
-``TireTable.deflection_for_load`` without numba, the baseline the compiled inverse
-(``inverse_kernel``) is measured and checked against, and the inverse of a table whose branch
-rule the compiled one does not know (``SidedTable``, ``branch_rule: edge``).
+``TireTable.deflection_for_load`` without numba, and the baseline the compiled inverse
+(``inverse_kernel``) is measured and checked against.
 """
 
 import numpy as np

@@ -142,6 +142,26 @@ def _root_start(origin, lo, hi, power):
     return t0, span
 
 
+def clamp_numpy(om, H, p, o_min, o_max, h_min, h_max, p_min, p_max, reversed_flag, out_flag,
+                invalid_flag):
+    """``kernels._clamp_loop`` in numpy: (clamped Ω, H, p0, flags, invalid) of 1-D inputs."""
+    with np.errstate(invalid='ignore'):
+        invalid = ~(np.isfinite(om) & np.isfinite(H) & np.isfinite(p) & (H >= 0.0)
+                    & (p >= 0.0))
+    flags = np.where(om < 0.0, reversed_flag, 0).astype(np.int64)
+    oa = np.abs(om)
+    oc = np.clip(oa, o_min, o_max)
+    hc = np.clip(H, h_min, h_max)
+    pc = np.clip(p, p_min, p_max)
+    flags |= np.where((oc != oa) | (hc != H) | (pc != p), out_flag, 0)
+    if invalid.any():
+        oc = np.where(invalid, o_min, oc)
+        hc = np.where(invalid, h_min, hc)
+        pc = np.where(invalid, p_min, pc)
+        flags = np.where(invalid, invalid_flag, flags)
+    return oc, hc, pc, flags, invalid
+
+
 def fill_empty_no_contact(values, flags, n_free):
     """
     Give nodes with contact at every H (onset <= 0) genuine no-contact rows.

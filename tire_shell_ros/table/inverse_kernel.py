@@ -23,7 +23,9 @@ The structural law's table (``SidedTable``) adds its aft part to the forward one
 both from their inner to their outer parts below H_k (closed form, the same arithmetic as
 ``SidedTable.kink_deflection``). Each part's t is a Newton coordinate, the other part entering
 by the chain rule; the t that changes fastest with H (the part nearest its own onset) is tried
-first.
+first. A table read by its edges (the combined law's, ``branch_rule: edge``) takes each
+side's part as ``SidedTable._outer_sides`` takes it, comparing the parts' loads, which are
+their edges times p0·a·b_w (Eq. 53).
 
 A table is packed once (``pack``) into a few flat arrays, so a call unboxes 6 of them, not 40.
 Without numba ``SOLVE_ONE`` is None and the table keeps its numpy bisection.
@@ -55,9 +57,10 @@ _HF_COLUMNS = 6
 # ``roles``: parts (-1: none) then flag bits.
 _FWD_INNER, _AFT_INNER, _FWD_OUTER, _AFT_OUTER, _REST, _BIT_REVERSED, _BIT_OUT, _BIT_INVALID, \
     _BIT_NO_CONTACT = range(9)
-# ``consts``: the rolling part's clamp limits, then the kink's constants (``sided`` 1 or 0).
-_C_O_MIN, _C_O_MAX, _C_P_MIN, _C_P_MAX, _C_H_MAX, _C_WA, _C_PA, _C_KA, _C_A0, _C_SIDED = \
-    range(10)
+# ``consts``: the rolling part's clamp limits, then the kink's constants (``sided`` 1 or 0),
+# then ``edge_rule`` (1: each side's branch from its inner part's edge against θ0).
+_C_O_MIN, _C_O_MAX, _C_P_MIN, _C_P_MAX, _C_H_MAX, _C_WA, _C_PA, _C_KA, _C_A0, _C_SIDED, \
+    _C_EDGE_RULE = range(11)
 # Work slots (forward inner, aft inner, forward outer, aft outer); their float columns are
 # 4 corner weights, then (lo, hi, origin) per segment (``_work``).
 _SLOTS = 4
@@ -118,7 +121,7 @@ class Packed:
         return self.roles, self.consts, self.hi, self.hf, self.data, self.idata
 
 
-def pack(parts, roles, kink, clamp, a0):
+def pack(parts, roles, kink, clamp, a0, edge_rule=False):
     """
     Return a table's ``Packed`` inverse.
 
@@ -135,13 +138,16 @@ def pack(parts, roles, kink, clamp, a0):
         The part whose axes Ω and p0 are clamped to (the rolling part) [rad/s, Pa, m].
     a0 : float
         Tire outer radius [m].
+    edge_rule : bool
+        A ``SidedTable`` whose header says ``branch_rule: edge``: each side's part chosen as
+        ``SidedTable._outer_sides`` chooses it, not by H_k.
 
     """
     bits = (int(Flag.REVERSED_ROTATION), int(Flag.OUT_OF_TABLE), int(Flag.INPUT_INVALID),
             int(Flag.NO_CONTACT))
     sided = 1.0 if roles[_AFT_INNER] >= 0 else 0.0
     return Packed(parts, (*roles, *bits), (clamp.o_min, clamp.o_max, clamp.p_min, clamp.p_max,
-                                           clamp.h_max, *kink, a0, sided))
+                                           clamp.h_max, *kink, a0, sided, float(edge_rule)))
 
 
 @jitable
@@ -282,21 +288,33 @@ def _load(deflection, pressure, slots, kink, hi, data, idata, cf, ci):
     Load [N] at H and two Newton coordinates there, the better one first.
 
     One slot (a ``TireTable`` or a rest part), or the forward and aft parts of a
-    ``SidedTable`` (slots 0, 1 at H >= H_k, 2, 3 below, as ``SidedTable._rolling_values``).
+    ``SidedTable`` (slots 0, 1 at H >= H_k, 2, 3 below, as ``SidedTable._rolling_values``;
+    ``slots`` 3: by the edges, forward the outer part (2) where its load share, its edge times
+    p0·a·b_w, is the larger and the inner one's positive, aft (3) where it is the smaller).
     A coordinate is (dload/dt, t, anchored, base, span, inv_power): a part's own t, the other
     part's slope entering by the chain rule, dL/dt_other · dt_other/dH · dH/dt (NaN where t
     is held at a segment end and the other part still moves). The better one is the t that
     changes fastest with H among parts in contact, the one nearest its own onset, where the
     load is least linear in the other's t. One part: the second coordinate has slope NaN.
     """
-    first = 2 if slots == 2 and deflection < kink else 0
-    value, slope, t, dt_dh, anchored, base, span, inv_power = _slot_load(
-        first, deflection, pressure, hi, data, idata, cf, ci)
+    if slots == 3:
+        inner = _slot_load(0, deflection, pressure, hi, data, idata, cf, ci)
+        outer = _slot_load(2, deflection, pressure, hi, data, idata, cf, ci)
+        fwd = outer if outer[0] > inner[0] and inner[0] > 0.0 else inner
+        inner = _slot_load(1, deflection, pressure, hi, data, idata, cf, ci)
+        outer = _slot_load(3, deflection, pressure, hi, data, idata, cf, ci)
+        aft = outer if outer[0] < inner[0] else inner
+    else:
+        first = 2 if slots == 2 and deflection < kink else 0
+        fwd = _slot_load(first, deflection, pressure, hi, data, idata, cf, ci)
+        aft = fwd
+        if slots == 2:
+            aft = _slot_load(first + 1, deflection, pressure, hi, data, idata, cf, ci)
+    value, slope, t, dt_dh, anchored, base, span, inv_power = fwd
     if slots == 1:
         return (value, (slope, t, anchored, base, span, inv_power),
                 (math.nan, t, anchored, base, span, inv_power))
-    a_value, a_slope, a_t, a_dt_dh, a_anchored, a_base, a_span, a_inv_power = _slot_load(
-        first + 1, deflection, pressure, hi, data, idata, cf, ci)
+    a_value, a_slope, a_t, a_dt_dh, a_anchored, a_base, a_span, a_inv_power = aft
     f_slope = slope
     if a_slope != 0.0 and a_dt_dh != 0.0:
         f_slope = slope + a_slope * a_dt_dh / dt_dh if dt_dh > 0.0 else math.nan
@@ -354,7 +372,10 @@ def _solve_point(target, omega, pressure, iterations, roles, consts, hi, hf, dat
             _setup_slot(1, roles[_AFT_INNER], oc, pc, hi, hf, data, cf, ci)
             _setup_slot(2, roles[_FWD_OUTER], oc, pc, hi, hf, data, cf, ci)
             _setup_slot(3, roles[_AFT_OUTER], oc, pc, hi, hf, data, cf, ci)
-            kink = _kink(oc, pc, consts)
+            if consts[_C_EDGE_RULE] != 0.0:
+                slots = 3
+            else:
+                kink = _kink(oc, pc, consts)
     # The bracket: the onset (boundary 1 of the first part, clamped as ``_onset``) and H_max.
     a = min(cf[0, 4 + 3], h_max) if ci[0, 5] > 1 else h_max
     b = h_max

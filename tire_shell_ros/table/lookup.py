@@ -20,7 +20,7 @@ from tire_shell_ros.model import Flag, SOLUTION_FIELDS, Tire
 from tire_shell_ros.model.groups import dimensionless_groups
 from tire_shell_ros.model.solve import structural_kink_cos_theta0
 from tire_shell_ros.table import bisection, inverse_kernel, kernels, point_kernel, table_file
-from tire_shell_ros.table.grid import CHUNK, GridPart
+from tire_shell_ros.table.grid import CHUNK, clamp_numpy, GridPart
 
 # The first boundary above the no-contact segment: the forward contact onset.
 ONSET_BOUNDARY = 1
@@ -71,8 +71,6 @@ class TireTable:
         self._scaled_index = np.nonzero(self._scaled)[0]
         self._scaled_list = self._scaled_index.tolist()
         self._nan_row = np.full(len(self.fields), np.nan)
-        # False: the compiled one-point lookup and inverse do not serve this table.
-        self.compiled = True
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], *, tire: Tire | None = None,
@@ -207,7 +205,8 @@ class TireTable:
             kernels.CLAMP_KERNEL(om, H, p, *limits, _REVERSED, _OUT, _INVALID, oc, hc, pc, flags,
                                  invalid)
             return oc, hc, pc, flags, invalid, shape, (om, H, p)
-        return (*_clamp_numpy(om, H, p, *limits), shape, (om, H, p))
+        return (*clamp_numpy(om, H, p, *limits, _REVERSED, _OUT, _INVALID), shape,
+                (om, H, p))
 
     def _interpolate(self, oc, hc, pc):
         """All stored fields (N, F) and cell flags at clamped valid 1-D inputs."""
@@ -366,7 +365,7 @@ class TireTable:
         """
         if pressure_Pa is None:
             pressure_Pa = self.tire.inflation_pressure_Pa
-        if inverse_kernel.SOLVE_ONE is None or not self.compiled:
+        if inverse_kernel.SOLVE_ONE is None:
             return self._deflection_for_load_bisection(load_N, omega_rad_s, pressure_Pa,
                                                        return_flags=return_flags,
                                                        iterations=iterations)
@@ -406,7 +405,8 @@ class TireTable:
         if packed is None:
             # Two threads may both pack; each gets a complete one, the last one stays.
             parts, roles, kink = self._inverse_parts()
-            packed = inverse_kernel.pack(parts, roles, kink, self.rolling, self.a0)
+            packed = inverse_kernel.pack(parts, roles, kink, self.rolling, self.a0,
+                                         edge_rule=getattr(self, 'edge_rule', False))
             self._packed_inverse = packed
         return packed
 
@@ -437,6 +437,7 @@ class TireTable:
 
 
 # SidedTable: from the aft part; the sum of both parts; the rest from the forward part.
+INNER_PARTS, OUTER_PARTS = ('fwd_inner', 'aft_inner'), ('fwd_outer', 'aft_outer')
 AFT_FIELDS = ('theta_aft', 'x_aft_m', 'shear_aft_N')
 SUMMED_FIELDS = ('load_N', 'drag_N', 'moment_Nm')
 
@@ -460,7 +461,7 @@ class SidedTable(TireTable):
     the forward part. At Ω = 0 exactly the structural law has no loss: the two-sided ``rest``
     part answers, as in ``TireTable``. The combined law's edges pass θ0 apart (header
     ``branch_rule: edge``): a side is the outer part's where the inner part's edge lies beyond
-    θ0; its scalar lookup and inverse run in numpy (the compiled ones know H_k only).
+    θ0, and there the forward maximum pressure is the larger of the two forward parts'.
 
     Same interface as ``TireTable``; ``rolling`` is the ``fwd_inner`` part (its axes, and its
     onset boundary is where the patch appears) and ``parts`` holds all five.
@@ -482,25 +483,33 @@ class SidedTable(TireTable):
         self._ka = float(tire.KA)
         self._edges = (self.fields.index('theta_fwd'), self.fields.index('theta_aft'))
         self._peak = self.fields.index('max_pressure_Pa')
-        # The compiled point and inverse know the closed-form kink only.
         self.edge_rule = header.get('branch_rule') == 'edge'
-        self.compiled = not self.edge_rule
 
-    def _outer_sides(self, o, h, p, fwd, aft):
-        """Where each side takes its outer part, given the inner parts' rows (fwd, aft)."""
+    def _outer_sides(self, o, h, p, fwd, aft, outer=None):
+        """
+        Where each side takes its outer part, given the inner parts' rows (fwd, aft).
+
+        By the edges (``outer``: the outer parts' rows): Pθ is the larger of the two branches'
+        ahead of the axle and the smaller behind it (the |z̄| term opposes the motion, and
+        the inner branch is the larger inside θ0 forward, the smaller aft), so the forward
+        edge is the larger of the two parts' where the inner one has contact, the aft edge
+        the smaller: the parts' edges meet where the law's edge passes θ0, so the switch
+        moves no edge, nor load, drag or moment, by more than the parts' interpolation.
+        """
         if not self.edge_rule:
             below = h < self.kink_deflection(o, p)
             return below, below
-        theta0 = np.arccos(np.clip(1.0 - h / self.a0, -1.0, 1.0))
-        return fwd[..., self._edges[0]] > theta0, aft[..., self._edges[1]] > theta0
+        f_in, a_in = fwd[..., self._edges[0]], aft[..., self._edges[1]]
+        f_out, a_out = outer[0][..., self._edges[0]], outer[1][..., self._edges[1]]
+        return (f_out > f_in) & (f_in > 0.0), a_out < a_in
 
     def _outer_row(self, outer, inner):
         """
-        Return a side's row where its edge lies beyond θ0: the outer part's (``outer``, rows).
+        Return the forward row where its edge lies beyond θ0: the outer part's (``outer``).
 
         For the edge rule with the larger maximum pressure of the two parts (each its branch's
         own, ``build``): Pθ is the inner branch's up to θ0 and the outer one's beyond, each the
-        larger on its own range. Only the forward side's maximum is read.
+        larger on its own range.
         """
         if self.edge_rule:
             k = self._peak
@@ -515,19 +524,22 @@ class SidedTable(TireTable):
         return self.a0 * (1.0 - c_k)
 
     def _rolling_values(self, o, h, p):
-        """Combine the forward and aft parts (inner at H >= H_k, outer below) at 1-D inputs."""
-        # Most points lie above the kink: every point through the inner parts, then the few
-        # below it again through the outer ones.
+        """Combine the forward and aft parts (inner or outer, ``_outer_sides``) at 1-D inputs."""
         fwd, f_cell = self._evaluate(self.parts['fwd_inner'], o, h, p)
         aft, a_cell = self._evaluate(self.parts['aft_inner'], o, h, p)
-        outer = self._outer_sides(o, h, p, fwd, aft)
-        for name, rows, cells, where in zip(('fwd_outer', 'aft_outer'), (fwd, aft),
-                                            (f_cell, a_cell), outer):
-            index = np.nonzero(where)[0]
+        # By the edges every point needs the outer parts' edges; by H_k (most points lie
+        # above it) only the points below it the outer parts.
+        outer = [self._evaluate(self.parts[n], o, h, p) for n in OUTER_PARTS] if (
+            self.edge_rule) else None
+        uses = self._outer_sides(o, h, p, fwd, aft, outer and [rows for rows, _c in outer])
+        for k, (rows, cells, use) in enumerate(zip((fwd, aft), (f_cell, a_cell), uses)):
+            index = np.nonzero(use)[0]
             if index.size:
-                values, cells[index] = self._evaluate(self.parts[name], o[index], h[index],
-                                                      p[index])
-                rows[index] = self._outer_row(values, rows[index])
+                values, cell = ((outer[k][0][index], outer[k][1][index]) if outer else
+                                self._evaluate(self.parts[OUTER_PARTS[k]], o[index], h[index],
+                                               p[index]))
+                rows[index] = self._outer_row(values, rows[index]) if k == 0 else values
+                cells[index] = cell
         fwd[:, self._aft] = aft[:, self._aft]
         fwd[:, self._summed] += aft[:, self._summed]
         # NO_CONTACT only where neither side has a patch; every other flag from either side.
@@ -539,17 +551,21 @@ class SidedTable(TireTable):
         if part is self.rest:
             return self._point(part, omega, deflection, pressure)
         point = (omega, deflection, pressure)
-        fwd, f_cell = self._point(self.parts['fwd_inner'], *point)
-        aft, a_cell = self._point(self.parts['aft_inner'], *point)
-        outer_f, outer_a = self._outer_sides(omega, deflection, pressure, fwd, aft)
-        if outer_f:
-            outer, f_cell = self._point(self.parts['fwd_outer'], *point)
-            fwd = self._outer_row(outer, fwd)
-        if outer_a:
-            aft, a_cell = self._point(self.parts['aft_outer'], *point)
-        row = fwd
+        rows, cells = zip(*(self._point(self.parts[n], *point) for n in INNER_PARTS))
+        rows, cells = list(rows), list(cells)
+        outer = [self._point(self.parts[n], *point) for n in OUTER_PARTS] if (
+            self.edge_rule) else None
+        uses = self._outer_sides(omega, deflection, pressure, *rows,
+                                 outer and [r for r, _c in outer])
+        for k, use in enumerate(uses):
+            if use:
+                row, cells[k] = outer[k] if outer else self._point(self.parts[OUTER_PARTS[k]],
+                                                                   *point)
+                rows[k] = self._outer_row(row, rows[k]) if k == 0 else row
+        row, aft = rows
         row[self._aft] = aft[self._aft]
         row[self._summed] += aft[self._summed]
+        f_cell, a_cell = cells
         cell = ((f_cell | a_cell) & ~_NO_CONTACT) | (f_cell & a_cell & _NO_CONTACT)
         return row, cell
 
@@ -613,25 +629,6 @@ def load_table(path: str | os.PathLike[str], *, tire: Tire | None = None,
     header, table_tire, parts = table_file.read_table(path, tire=tire, loss_law=loss_law,
                                                       check_model=check_model)
     return make_table(header, table_tire, parts, path=path)
-
-
-def _clamp_numpy(om, H, p, o_min, o_max, h_min, h_max, p_min, p_max):
-    """``kernels._clamp_loop`` in numpy: (clamped Ω, H, p0, flags, invalid) of 1-D inputs."""
-    with np.errstate(invalid='ignore'):
-        invalid = ~(np.isfinite(om) & np.isfinite(H) & np.isfinite(p) & (H >= 0.0)
-                    & (p >= 0.0))
-    flags = np.where(om < 0.0, _REVERSED, 0).astype(np.int64)
-    oa = np.abs(om)
-    oc = np.clip(oa, o_min, o_max)
-    hc = np.clip(H, h_min, h_max)
-    pc = np.clip(p, p_min, p_max)
-    flags |= np.where((oc != oa) | (hc != H) | (pc != p), _OUT, 0)
-    if invalid.any():
-        oc = np.where(invalid, o_min, oc)
-        hc = np.where(invalid, h_min, hc)
-        pc = np.where(invalid, p_min, pc)
-        flags = np.where(invalid, _INVALID, flags)
-    return oc, hc, pc, flags, invalid
 
 
 def _flat(x: NDArray[np.float64], shape: tuple[int, ...]) -> NDArray[np.float64]:

@@ -44,13 +44,15 @@ _COUNTS = 10
 _AT_REST = -1
 _VALID = 0
 _INVALID_POINT = 1
-# A SidedTable's packing (``_pack_sided``): floats WA/Ω², PA/p0, KA, a0, then each side
-# part's floats; ints: the flag NO_CONTACT, the counts of aft and summed fields, where each
-# part's floats, then ints, start and end (2 × (_SIDES + 1)), each part's ints, the fields.
+# A SidedTable's packing (``_pack_table``): floats WA/Ω², PA/p0, KA, a0, then each side
+# part's floats; ints: the flag NO_CONTACT, the counts of aft and summed fields, the branch
+# rule (1: by the edges) and the columns of the forward and aft edges and of the maximum
+# pressure, where each part's floats, then ints, start and end (2 × (_SIDES + 1)), each part's
+# ints, the fields.
 _S_WA, _S_PA, _S_KA, _S_A0 = range(4)
 _S_FLOATS = 4
-_S_NO_CONTACT, _S_AFT, _S_SUMMED = range(3)
-_S_OFFSETS = 3
+_S_NO_CONTACT, _S_AFT, _S_SUMMED, _S_EDGE_RULE, _S_FWD_EDGE, _S_AFT_EDGE, _S_PEAK = range(7)
+_S_OFFSETS = 7
 _SIDES = 4
 SIDE_PARTS = ('fwd_inner', 'aft_inner', 'fwd_outer', 'aft_outer')
 
@@ -157,8 +159,10 @@ def _sided_loop(omega, deflection, pressure, data, idata, values0, cells0, value
 
     ``SidedTable._scalar_row``'s steps: the inner parts (0 forward, 1 aft) at H >= H_k, the
     outer ones (2, 3) below, H_k as ``SidedTable.kink_deflection`` computes it, operation for
-    operation; the aft part's edge fields, the sum of the sides' load, drag and moment, and
-    the sides' cell flags combined as there. ``_AT_REST`` where the rest part answers.
+    operation; or, for the branch rule by the edges, all four and each side's part as
+    ``SidedTable._outer_sides`` picks it, the forward maximum pressure as ``_outer_row``.
+    Then the aft part's edge fields, the sum of the sides' load, drag and moment, and the
+    sides' cell flags combined as there. ``_AT_REST`` where the rest part answers.
     """
     n = values0.shape[1]
     bounds = idata[_S_OFFSETS:_S_OFFSETS + 2 * _SIDES + 2]
@@ -167,23 +171,46 @@ def _sided_loop(omega, deflection, pressure, data, idata, values0, cells0, value
         idata[bounds[_SIDES + 1]:bounds[_SIDES + 2]], n, out)
     if status != _VALID:
         return _AT_REST if status == _AT_REST else flags
-    # SidedTable.kink_deflection: model.solve.structural_kink_cos_theta0 at WA, KA, PA.
-    wa = data[_S_WA] * omega * omega
-    pa = data[_S_PA] * pressure
-    offset = wa * (1.0 + pa / (1.0 + data[_S_KA]))
-    b = 2.0 * wa - 16.0
-    root = (-b + math.sqrt(b * b + 96.0 * (1.0 + wa + offset))) / 48.0
-    kink = data[_S_A0] * (1.0 - 1.0 / math.sqrt(root))
-    forward, aft = (2, 3) if deflection < kink else (0, 1)
     row = np.empty(n)
-    f_cell = _point_loop(omega, deflection, pressure, data[bounds[forward]:bounds[forward + 1]],
-                         idata[bounds[_SIDES + 1 + forward]:bounds[_SIDES + 2 + forward]],
-                         values2 if forward == 2 else values0,
-                         cells2 if forward == 2 else cells0, scaled, out)
-    a_cell = _point_loop(omega, deflection, pressure, data[bounds[aft]:bounds[aft + 1]],
-                         idata[bounds[_SIDES + 1 + aft]:bounds[_SIDES + 2 + aft]],
-                         values3 if aft == 3 else values1, cells3 if aft == 3 else cells1,
-                         scaled, row)
+    if idata[_S_EDGE_RULE]:
+        f_cell = _side_point(0, omega, deflection, pressure, data, idata, bounds, values0,
+                             cells0, scaled, out)
+        a_cell = _side_point(1, omega, deflection, pressure, data, idata, bounds, values1,
+                             cells1, scaled, row)
+        f_outer = np.empty(n)
+        a_outer = np.empty(n)
+        f_out_cell = _side_point(2, omega, deflection, pressure, data, idata, bounds, values2,
+                                 cells2, scaled, f_outer)
+        a_out_cell = _side_point(3, omega, deflection, pressure, data, idata, bounds, values3,
+                                 cells3, scaled, a_outer)
+        # SidedTable._outer_sides: forward the larger edge (where the inner part has contact),
+        # aft the smaller; forward beyond θ0 the larger maximum pressure (np.maximum: NaN if
+        # either is).
+        fwd_edge, aft_edge, peak = idata[_S_FWD_EDGE], idata[_S_AFT_EDGE], idata[_S_PEAK]
+        if f_outer[fwd_edge] > out[fwd_edge] and out[fwd_edge] > 0.0:
+            inner = out[peak]
+            out[:n] = f_outer
+            if inner > out[peak] or inner != inner:
+                out[peak] = inner
+            f_cell = f_out_cell
+        if a_outer[aft_edge] < row[aft_edge]:
+            row[:] = a_outer
+            a_cell = a_out_cell
+    else:
+        # SidedTable.kink_deflection: model.solve.structural_kink_cos_theta0 at WA, KA, PA.
+        wa = data[_S_WA] * omega * omega
+        pa = data[_S_PA] * pressure
+        offset = wa * (1.0 + pa / (1.0 + data[_S_KA]))
+        b = 2.0 * wa - 16.0
+        root = (-b + math.sqrt(b * b + 96.0 * (1.0 + wa + offset))) / 48.0
+        kink = data[_S_A0] * (1.0 - 1.0 / math.sqrt(root))
+        forward, aft = (2, 3) if deflection < kink else (0, 1)
+        f_cell = _side_point(forward, omega, deflection, pressure, data, idata, bounds,
+                             values2 if forward == 2 else values0,
+                             cells2 if forward == 2 else cells0, scaled, out)
+        a_cell = _side_point(aft, omega, deflection, pressure, data, idata, bounds,
+                             values3 if aft == 3 else values1, cells3 if aft == 3 else cells1,
+                             scaled, row)
     at = _S_OFFSETS + 2 * _SIDES + 2
     for k in range(idata[_S_AFT]):
         out[idata[at + k]] = row[idata[at + k]]
@@ -193,6 +220,14 @@ def _sided_loop(omega, deflection, pressure, data, idata, values0, cells0, value
     no_contact = idata[_S_NO_CONTACT]
     cell = ((f_cell | a_cell) & ~no_contact) | (f_cell & a_cell & no_contact)
     return flags | cell
+
+
+@jitable
+def _side_point(k, omega, deflection, pressure, data, idata, bounds, values, cells, scaled, out):
+    """Side part ``k`` (``SIDE_PARTS``) at one clamped point into ``out``; its cell flags."""
+    return _point_loop(omega, deflection, pressure, data[bounds[k]:bounds[k + 1]],
+                       idata[bounds[_SIDES + 1 + k]:bounds[_SIDES + 2 + k]], values, cells,
+                       scaled, out)
 
 
 POINT_KERNEL = kernels.compiled(_point_loop)
@@ -273,7 +308,7 @@ def lookup_values(table, omega_rad_s, deflection_m, pressure_Pa):
     """
     packed = table.__dict__.get('_point_arguments')
     if packed is None:
-        if VALUES_KERNEL is None or not table.compiled:
+        if VALUES_KERNEL is None:
             return lookup_values_stepwise(table, omega_rad_s, deflection_m, pressure_Pa)
         # Two threads may both pack; either result serves.
         packed = table._point_arguments = _pack_table(table)
@@ -303,6 +338,7 @@ def _pack_table(table):
     fields = [*table._aft, *table._summed]
     i_ends = _S_OFFSETS + head + len(fields) + np.cumsum([0] + [len(a) for a in ints])
     header = np.array([int(Flag.NO_CONTACT), len(table._aft), len(table._summed),
+                       int(table.edge_rule), *table._edges, table._peak,
                        *f_ends, *i_ends, *fields], dtype=np.int64)
     assert len(header) == i_ends[0]
     arrays = [array for pack in packs for array in pack[2:]]
