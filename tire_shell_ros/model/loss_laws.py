@@ -74,7 +74,10 @@ class LossLaw:
     kink_rule : str
         How a table of a kinked law finds the branch at a deflection: ``'closed_form'`` (the
         structural law's edges pass θ0 together, ``model.solve.structural_kink_cos_theta0``)
-        or ``'edge'`` (per side: the inner branch unless its edge lies beyond θ0).
+        or ``'edge'`` (per side: the inner branch unless its edge lies beyond θ0; for a |z̄|
+        term that opposes the motion, where the outer branch's edge is the larger forward and
+        the smaller aft, which the table tests). The table's sqrt origins take each branch as
+        affine in cos θ0, as the shipped laws are (``table.side_roots``).
 
     """
 
