@@ -11,9 +11,10 @@ takes the point as three floats and a part's arrays packed once (``_pack``):
   ``lookup``'s scalar path);
 - ``lookup_values``: ``TireTable.lookup_values``, the node's entry point: the whole scalar
   lookup (validate, clamp, flag, interpolate; for a ``SidedTable`` both sides of the branch
-  at H_k, combined) in one call, its numbers as a list of floats. A point at Ω = 0 where a
-  rest part answers takes the same steps in Python (``lookup_values_stepwise``) around
-  ``point``; ``test/test_table_point.py`` holds all three to the scalar ``lookup``.
+  at H_k, or of each side's branch by the edges, combined) in one call, its numbers as a list
+  of floats. A point at Ω = 0 where a rest part answers takes the same steps in Python
+  (``lookup_values_stepwise``) around ``point``; ``test/test_table_point.py`` (and for the
+  combined law's table ``test/test_loss_laws.py``) holds all three to the scalar ``lookup``.
 
 Without numba ``POINT_KERNEL`` is None: ``point`` is not used, ``lookup_values`` is stepwise.
 """
