@@ -174,12 +174,14 @@ def test_default_grid_meets_the_goal_next_to_onsets_and_kink(tire_name, loss):
     assert min(crowded) > 0, crowded
 
 
-def test_structural_rest_part_answers_at_rest_exactly():
-    # At rest exactly the structural law has no loss (Eq. 56): the two-sided rest part answers.
-    tire, table = default_grid('bias_ply_7.50x14', 'structural')
+@pytest.mark.parametrize('loss', ['structural', 'combined'])
+def test_rest_part_answers_at_rest_exactly(loss):
+    # At rest exactly the structural loss is absent (Eq. 56), and the viscous one with Ω: the
+    # two-sided rest part answers.
+    tire, table = default_grid('bias_ply_7.50x14', loss)
     H = np.linspace(0.0, table.deflection_range[1], 400)
     p = np.linspace(*table.pressure_range, 400)
-    ref = solve(tire, 0.0, H, p, loss='structural').as_dict()
+    ref = solve(tire, 0.0, H, p, loss=loss).as_dict()
     got = table.lookup(np.zeros(400), H, p)
     e = {'ref': ref, 'got': got, **dict(zip(('load', 'drag', 'pmax', 'edge'),
                                             scaled_errors(ref, got)))}
