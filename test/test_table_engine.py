@@ -1,6 +1,7 @@
 """The interpolation engine on synthetic smooth functions, and lookup semantics on a table."""
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -219,3 +220,16 @@ def test_compiled_loop_numpy_path_and_python_loop_agree(small_table):
         kernels.run(part, scaled, o, H, p, compiled, compiled_flags)
         np.testing.assert_allclose(compiled, plain, rtol=1e-12, atol=1e-13)
         np.testing.assert_array_equal(compiled_flags, plain_flags)
+
+
+def test_the_cache_key_follows_the_builder(monkeypatch):
+    """A changed builder (build.py, grid.py, side_roots.py) never reuses a cached table."""
+    from tire_shell_ros.table import cache, schema
+
+    tire = load_tire('bias_ply_7.50x14')
+    before = cache.cache_key(tire, 'viscous', GridSpec())
+    assert len(schema.builder_version()) == 16
+    for name in schema.BUILDER_MODULES:     # each is a module of the table package
+        assert (pathlib.Path(schema.__file__).parent / name).is_file(), name
+    monkeypatch.setattr(cache, 'builder_version', lambda: '0' * 16)
+    assert cache.cache_key(tire, 'viscous', GridSpec()) != before

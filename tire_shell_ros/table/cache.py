@@ -4,9 +4,10 @@ The default table of a tire: built on first use, cached, loaded from the cache a
 Cache files live in ``paths.cache_dir()`` (``$TIRE_SHELL_CACHE``, else
 ``$XDG_CACHE_HOME/tire_shell_ros``, else ``~/.cache/tire_shell_ros``), named
 ``<tire>-<loss>-<key>.npz`` where the key hashes the tire constants (with its tire file's loss
-law and that law's parameters), the loss law and its parameters, the model version, the grid
-spec and the file format version: a changed tire, law, model or grid never reuses a stale
-entry. A cache entry that fails validation is rebuilt with a warning.
+law and that law's parameters), the loss law and its parameters, the model version, the
+builder's version (``schema.builder_version``), the grid spec and the file format version: a
+changed tire, law, model, builder or grid never reuses a stale entry. A cache entry that fails
+validation is rebuilt with a warning.
 """
 
 import hashlib
@@ -20,7 +21,12 @@ from tire_shell_ros.model import law_for, LossLawError, Tire
 from tire_shell_ros.quoting import quote, quote_path
 from tire_shell_ros.table.build import build_table, GridSpec
 from tire_shell_ros.table.lookup import load_table
-from tire_shell_ros.table.schema import FORMAT_VERSION, model_version, TableError
+from tire_shell_ros.table.schema import (
+    builder_version,
+    FORMAT_VERSION,
+    model_version,
+    TableError,
+)
 from tire_shell_ros.table.table_file import save_table
 from tire_shell_ros.tire_file import load_tire, resolve_tire_path, TireFileError
 
@@ -53,7 +59,7 @@ def cache_key(tire, loss_law, spec):
     """Hash of everything a cached table depends on (16 hex digits)."""
     law = _law_name(tire, loss_law)
     document = {'tire': tire.as_dict(), 'loss_law': law.name, 'model': model_version(),
-                'grid': spec.as_dict(), 'format': FORMAT_VERSION}
+                'builder': builder_version(), 'grid': spec.as_dict(), 'format': FORMAT_VERSION}
     if law.parameters:
         document['loss_parameters'] = law.describe()['parameters']
     text = json.dumps(document, sort_keys=True, separators=(',', ':'))

@@ -41,6 +41,22 @@ class TableError(Exception):
     """A table file that cannot be used (names the file and what is wrong), or a bad request."""
 
 
+# The table package's modules that decide what a built table holds (its nodes and values), not
+# how it is read: a change to one makes cached tables stale, as a change to the model does.
+BUILDER_MODULES = ('build.py', 'grid.py', 'side_roots.py')
+
+
+@functools.lru_cache(maxsize=1)
+def builder_version() -> str:
+    """Version of the table builder: a hash of ``BUILDER_MODULES`` (16 hex digits)."""
+    digest = hashlib.sha256()
+    root = pathlib.Path(__file__).resolve().parent
+    for name in BUILDER_MODULES:
+        digest.update(name.encode())
+        digest.update((root / name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
 @functools.lru_cache(maxsize=1)
 def model_version() -> str:
     """
