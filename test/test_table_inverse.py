@@ -25,7 +25,7 @@ from tire_shell_ros.table.lookup import make_table
 pytestmark = pytest.mark.skipif(not inverse_kernel.available(), reason='numba not installed')
 
 TABLES = [(tire, law) for tire in ('bias_ply_7.50x14', 'belted_7.50x14')
-          for law in ('viscous', 'structural')]
+          for law in ('viscous', 'structural', 'combined')]
 KINDS = ('random', 'onset', 'largest')
 # Every flag the inverse itself sets; anything else would be a cell flag leaking in.
 INVERSE_FLAGS = int(Flag.NO_CONTACT | Flag.OUT_OF_TABLE | Flag.INPUT_INVALID

@@ -19,7 +19,7 @@ from tire_shell_ros.table import default_table, point_kernel
 from tire_shell_ros.table.lookup import TireTable
 
 TABLES = [(tire, law) for tire in ('bias_ply_7.50x14', 'belted_7.50x14')
-          for law in ('viscous', 'structural')]
+          for law in ('viscous', 'structural', 'combined')]
 
 
 def _bits(value):
