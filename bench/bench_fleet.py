@@ -14,6 +14,10 @@ warmed 1-worker cluster against the same tasks run in this process (``fleet.task
 in memory): (cluster - in-process) / bags. Goal: < 0.3 s. The scheduler's own share is bounded
 too: no-op tasks through the 1- and 2-worker clusters, per task.
 
+Beside it, the machine's own ceiling, same run: a CPU-bound loop (no I/O, no memory traffic) in
+two processes against the same loop twice in one, through a pool started first. On a shared VM
+two busy processes rarely get two whole cores; the fleet's speed-up is best read against it.
+
 Last, an estimate for M workers (one per core, on any number of machines), from the measured
 per-bag time T on one worker and overhead o: a run of B bags takes about ceil(B / M) x (T + o)
 while the scheduler keeps up, and B x its per-task cost s once it does not (M > (T + o) / s);
@@ -24,6 +28,7 @@ reading and writing on a shared file system is not modelled.
 
 import argparse
 import math
+import multiprocessing
 import os
 import pathlib
 import shutil
@@ -95,6 +100,24 @@ def scheduler_cost(client, count):
     return (time.perf_counter() - start) / count
 
 
+def spin(count):
+    """Busy the CPU for ``count`` iterations: no allocation, no I/O (the machine's ceiling)."""
+    total = 0
+    for i in range(count):
+        total += i * i
+    return total
+
+
+def machine_ceiling(pool, count):
+    """Return (two loops one after the other in one process) / (the two in two processes)."""
+    start = time.perf_counter()
+    pool.apply(spin, (2 * count,))
+    one = time.perf_counter() - start
+    start = time.perf_counter()
+    pool.map(spin, [count, count], chunksize=1)
+    return one / (time.perf_counter() - start)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--copies', type=int, default=8, help='copies of the drive')
@@ -113,6 +136,9 @@ def main():
     work = pathlib.Path(tempfile.mkdtemp(prefix='bench_fleet_'))
     engines = {'in-process': InProcess()}
     results, runs = {}, {}
+    pool = multiprocessing.get_context('spawn').Pool(2)
+    pool.map(spin, [1, 1], chunksize=1)         # both started before anything is timed
+    ceilings = []
     try:
         drives, tiny = make_bags(work, args)
         for workers in (1, 2):
@@ -125,12 +151,14 @@ def main():
         for _attempt in range(args.repeat):
             for key, engine in engines.items():
                 runs.setdefault(key, []).append(timed(engine, tasks_for(drives, work / 'out')))
+            ceilings.append(machine_ceiling(pool, 10_000_000))
             for key in ('in-process', '1 worker'):
                 wall, _summaries = timed(engines[key], tasks_for(tiny, work / 'out'))
                 results[f'tiny {key}'] = min(results.get(f'tiny {key}', wall), wall)
         for key in ('1 worker', '2 worker'):
             results[f'{key} no-op'] = scheduler_cost(engines[key].client, 400)
     finally:
+        pool.terminate()
         for engine in reversed(engines.values()):    # last started, first stopped
             engine.close()
         shutil.rmtree(work, ignore_errors=True)
@@ -154,6 +182,11 @@ def main():
     print(f'speed-up, 2 workers over 1: {speedup:.2f}x (goal >= 1.8x; run by run '
           f'{", ".join(f"{p:.2f}" for p in pairs)}); over in-process '
           f'{results["in-process"] / results["2 worker"]:.2f}x')
+    ceiling = max(ceilings)
+    print(f"the machine's ceiling, same run: a CPU-bound loop in 2 processes against 1: "
+          f'{ceiling:.2f}x (best of {len(ceilings)}: '
+          f'{", ".join(f"{c:.2f}" for c in ceilings)}); 2 workers reach '
+          f'{speedup / ceiling * 100:.0f} % of it')
     print(f'cluster start-up (not in the times above): 1 worker '
           f'{results["1 worker start-up"]:.2f} s, 2 workers {results["2 worker start-up"]:.2f} s')
     tiny_n = args.tiny
