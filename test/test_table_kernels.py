@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tire_shell_ros.table import build_table, GridSpec, kernels
-from tire_shell_ros.table.lookup import _clamp_numpy
+from tire_shell_ros.table.grid import clamp_numpy
 from tire_shell_ros.tire_file import load_tire
 
 pytestmark = pytest.mark.skipif(not kernels.available(), reason='numba not installed')
@@ -38,11 +38,11 @@ def awkward_inputs(table, n, seed):
 
 
 def test_clamp_loop_is_the_numpy_clamp(table):
-    from tire_shell_ros.table.lookup import _OUT, _REVERSED
+    from tire_shell_ros.table.lookup import _INVALID, _OUT, _REVERSED
     om, H, p = awkward_inputs(table, 50_000, seed=1)
     part = table.rolling
-    expected = _clamp_numpy(om, H, p, part.o_min, part.o_max, part.h_min, part.h_max,
-                            part.p_min, part.p_max)
+    expected = clamp_numpy(om, H, p, part.o_min, part.o_max, part.h_min, part.h_max,
+                           part.p_min, part.p_max, _REVERSED, _OUT, _INVALID)
     got = table._clamp_arrays(om, H, p)        # the compiled loop (numba is installed)
     for g, want in zip(got[:5], expected):
         np.testing.assert_array_equal(g, want)
