@@ -26,6 +26,23 @@ FITTED = 'fitted'
 CONSTANT_SETS = (PRINTED, FITTED)
 
 
+def findings(sets, function):
+    """Return {constant set: function(bias, belted)} for the sets {name: (bias, belted)}."""
+    return {name: function(*pair) for name, pair in sets.items()}
+
+
+def verdict(holds, partly=False):
+    """Return the verdict of a trend claim: reproduced, partly (some of it) or not."""
+    if holds:
+        return REPRODUCED
+    return PARTLY if partly else NOT_REPRODUCED
+
+
+def tire_label(tire, bias):
+    """Return how the page names a tire: 'bias ply' for ``bias``, else 'belted'."""
+    return 'bias ply' if tire is bias else 'belted'
+
+
 @dataclasses.dataclass(frozen=True)
 class Finding:
     """

@@ -9,6 +9,7 @@ the static edge shear against "no concentrated forces", and the dropped growing 
 import numpy as np
 
 from tire_shell_ros.claims import record as rec, sweeps
+from tire_shell_ros.claims.record import findings as _findings
 from tire_shell_ros.figures import series
 from tire_shell_ros.model import free_wave, solve, VISCOUS
 from tire_shell_ros.model.contact_patch import plane_shape
@@ -19,10 +20,6 @@ from tire_shell_ros.model.units import MPH_mps, PSI_Pa
 # own bending moment at the edge is not.
 SMALL_FRACTION = 0.1
 PRESSURE_PSI = series.VISCOUS_PRESSURES_PSI[0]     # 24 psi; Eq. 38 holds no pressure anyway
-
-
-def _findings(sets, function):
-    return {name: function(*pair) for name, pair in sets.items()}
 
 
 def eq38_roots(tire, speeds_mph):

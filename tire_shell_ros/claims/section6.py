@@ -10,6 +10,11 @@ observation file); these are the trends its text states in words.
 import numpy as np
 
 from tire_shell_ros.claims import record as rec, sweeps
+from tire_shell_ros.claims.record import (
+    findings as _findings,
+    tire_label as _label,
+    verdict as _verdict,
+)
 from tire_shell_ros.figures import series
 from tire_shell_ros.model import profiles, solve, VISCOUS
 from tire_shell_ros.model.groups import deflection_from_theta0
@@ -31,20 +36,6 @@ D_FROM_MPH, D_TO_MPH = 20.0, 100.0
 THETA0_RANGE = (0.3, 0.5)
 # Points along a pressure profile, per side.
 PROFILE_POINTS = 401
-
-
-def _findings(sets, function):
-    return {name: function(*pair) for name, pair in sets.items()}
-
-
-def _verdict(holds, partly=False):
-    if holds:
-        return rec.REPRODUCED
-    return rec.PARTLY if partly else rec.NOT_REPRODUCED
-
-
-def _label(tire, bias):
-    return 'bias ply' if tire is bias else 'belted'
 
 
 def _omega_per_mph(bias, belted):

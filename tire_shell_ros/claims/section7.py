@@ -11,6 +11,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from tire_shell_ros.claims import record as rec, section6, sweeps
+from tire_shell_ros.claims.record import findings as _findings, verdict as _verdict
 from tire_shell_ros.model import STRUCTURAL, VISCOUS
 from tire_shell_ros.model.units import INCH_m, LBF_N, PSI_Pa
 
@@ -33,16 +34,6 @@ G_XTOL = 1e-4
 # on average over the common part of the two patches, at least (the report's own 120 mph
 # maxima, 49 and 43 psi, differ by 14 %).
 CONSIDERABLY = 0.10
-
-
-def _findings(sets, function):
-    return {name: function(*pair) for name, pair in sets.items()}
-
-
-def _verdict(holds, partly=False):
-    if holds:
-        return rec.REPRODUCED
-    return rec.PARTLY if partly else rec.NOT_REPRODUCED
 
 
 def _length(sol, index):
