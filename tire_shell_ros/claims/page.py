@@ -68,7 +68,7 @@ def build(config_dir):
     record = fits.load_record(config_dir, observation_set)
     sets = quoted.constant_sets(observation_set, pathlib.Path(config_dir) / 'tires')
     pairs = {name: (tires['bias'], tires['belted']) for name, tires in sets.items()}
-    sections = [(title, [claim(pairs) for claim in claims]) for title, claims in SECTIONS]
+    sections = [(title, [claim.evaluate(pairs) for claim in claims]) for title, claims in SECTIONS]
     return ClaimsReport(observation_set=observation_set, record=record, sets=sets,
                         quoted=quoted.quoted_claims(observation_set, sets), sections=sections)
 

@@ -6,6 +6,7 @@ values are shown in the report's units (mph, psi, lbf, in) at a fixed precision,
 generated page is the same bytes for the same numbers.
 """
 
+import collections.abc
 import dataclasses
 
 from tire_shell_ros.model.units import INCH_m, LBF_N, MPH_mps, PSI_Pa
@@ -24,11 +25,6 @@ REPRODUCED_WITHIN_SIGMA = 2.0
 PRINTED = 'printed'
 FITTED = 'fitted'
 CONSTANT_SETS = (PRINTED, FITTED)
-
-
-def findings(sets, function):
-    """Return {constant set: function(bias, belted)} for the sets {name: (bias, belted)}."""
-    return {name: function(*pair) for name, pair in sets.items()}
 
 
 def verdict(holds, partly=False):
@@ -139,3 +135,26 @@ def percent(ratio, digits=0, signed=True):
 def sigmas(normalized):
     """Format a normalized residual ('+1.32σ')."""
     return f'{normalized:+.2f}σ'
+
+
+@dataclasses.dataclass(frozen=True)
+class ClaimSpec:
+    """
+    A claim as the report states it, and the computation that checks it on a constant set.
+
+    ``key``, ``source``, ``claim``, ``report`` and ``note`` are ``Claim``'s; ``find`` is
+    ``find(bias, belted) -> Finding``, called once per constant set.
+    """
+
+    key: str
+    source: str
+    claim: str
+    report: str
+    find: collections.abc.Callable
+    note: str = ''
+
+    def evaluate(self, sets):
+        """Return the ``Claim`` with its findings on ``sets`` ({name: (bias, belted)})."""
+        return Claim(key=self.key, source=self.source, claim=self.claim, report=self.report,
+                     findings={name: self.find(*pair) for name, pair in sets.items()},
+                     note=self.note)

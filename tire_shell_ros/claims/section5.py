@@ -9,7 +9,6 @@ the static edge shear against "no concentrated forces", and the dropped growing 
 import numpy as np
 
 from tire_shell_ros.claims import record as rec, sweeps
-from tire_shell_ros.claims.record import findings as _findings
 from tire_shell_ros.figures import series
 from tire_shell_ros.model import free_wave, solve, VISCOUS
 from tire_shell_ros.model.contact_patch import plane_shape
@@ -66,18 +65,17 @@ def _eq38(bias, belted):
                        numbers=numbers)
 
 
-def claim_eq38(sets):
-    """Eq. 38: 'one will be negative, one positive and one complex'."""
-    return rec.Claim(
-        key='eq38_roots', source='section V, Eq. 38',
-        claim='"it will yield three distinct values for d². Of these, one will be negative, '
-              'one positive and one complex"',
-        report='one negative, one positive, one complex root',
-        findings=_findings(sets, _eq38),
-        note='A cubic with real coefficients has its complex roots in conjugate pairs, so '
-             '"one complex" cannot be; and the discriminant of Eq. 38 is positive at every '
-             'rolling speed of the sweep: three real roots, the positive one that the text '
-             'keeps and two negative ones (claims.section5.eq38_roots, numpy.roots).')
+# Eq. 38: 'one will be negative, one positive and one complex'.
+EQ38 = rec.ClaimSpec(
+    key='eq38_roots', source='section V, Eq. 38',
+    claim='"it will yield three distinct values for d². Of these, one will be negative, '
+          'one positive and one complex"',
+    report='one negative, one positive, one complex root',
+    find=_eq38,
+    note='A cubic with real coefficients has its complex roots in conjugate pairs, so '
+         '"one complex" cannot be; and the discriminant of Eq. 38 is positive at every '
+         'rolling speed of the sweep: three real roots, the positive one that the text '
+         'keeps and two negative ones (claims.section5.eq38_roots, numpy.roots).')
 
 
 def edge_mismatch(tire, omega_rad_s, pressure_psi=PRESSURE_PSI, datum='inflated'):
@@ -148,19 +146,18 @@ def _moment(bias, belted):
                        verdict=rec.REPRODUCED if small else rec.INCONSISTENT, numbers=numbers)
 
 
-def claim_moment(sets):
-    """After Eq. 46: 'The bending moment mismatch ... generally is small'."""
-    return rec.Claim(
-        key='bending_moment_mismatch', source='section V, Eqs. 46-47',
-        claim='"The bending moment mismatch has been investigated numerically and generally '
-              'is small"',
-        report='small',
-        findings=_findings(sets, _moment),
-        note="Eq. 46 matches deflection and slope only, so z'' jumps at each edge and with "
-             "it the bending moment of Eq. 47, M ∝ z + z''. The free shell (Eq. 41b/44 on "
-             'the inflated datum) bends the other way from the patch at rest: the jump is '
-             'larger than the moment itself, far above '
-             f'{rec.percent(SMALL_FRACTION, signed=False)} (claims.section5.edge_mismatch).')
+# After Eq. 46: 'The bending moment mismatch ... generally is small'.
+MOMENT = rec.ClaimSpec(
+    key='bending_moment_mismatch', source='section V, Eqs. 46-47',
+    claim='"The bending moment mismatch has been investigated numerically and generally '
+          'is small"',
+    report='small',
+    find=_moment,
+    note="Eq. 46 matches deflection and slope only, so z'' jumps at each edge and with "
+         "it the bending moment of Eq. 47, M ∝ z + z''. The free shell (Eq. 41b/44 on "
+         'the inflated datum) bends the other way from the patch at rest: the jump is '
+         'larger than the moment itself, far above '
+         f'{rec.percent(SMALL_FRACTION, signed=False)} (claims.section5.edge_mismatch).')
 
 
 def _shear(bias, belted):
@@ -178,19 +175,18 @@ def _shear(bias, belted):
     return rec.Finding(text='; '.join(texts), verdict=rec.INCONSISTENT, numbers=numbers)
 
 
-def claim_shear(sets):
-    """End of section V: static tests show no concentrated forces at the patch edges."""
-    return rec.Claim(
-        key='static_edge_shear', source='section V, Eqs. 46, 49-53',
-        claim='"these concentrated forces clearly do not appear during static measurements"',
-        report='no concentrated edge forces at rest',
-        findings=_findings(sets, _shear),
-        note='Eq. 46 as printed, D = z̄(θF) − (PA+WA)/(1+KA−WA), matches a particular '
-             'solution measured from the undeformed shell (Eq. 30) to a patch deflection '
-             'measured from the inflated shell (Eq. 24): the static shear at each edge '
-             '(Eq. 52) is then a large part of the load. Measured from the inflated shell, '
-             'D = z̄(θF) − WA(1 + PA/(1+KA))/(1+KA−WA) (docs/model.md), it is small, as the '
-             'static tests say. Load, edges, drag and pressure do not depend on it.')
+# End of section V: static tests show no concentrated forces at the patch edges.
+SHEAR = rec.ClaimSpec(
+    key='static_edge_shear', source='section V, Eqs. 46, 49-53',
+    claim='"these concentrated forces clearly do not appear during static measurements"',
+    report='no concentrated edge forces at rest',
+    find=_shear,
+    note='Eq. 46 as printed, D = z̄(θF) − (PA+WA)/(1+KA−WA), matches a particular '
+         'solution measured from the undeformed shell (Eq. 30) to a patch deflection '
+         'measured from the inflated shell (Eq. 24): the static shear at each edge '
+         '(Eq. 52) is then a large part of the load. Measured from the inflated shell, '
+         'D = z̄(θF) − WA(1 + PA/(1+KA))/(1+KA−WA) (docs/model.md), it is small, as the '
+         'static tests say. Load, edges, drag and pressure do not depend on it.')
 
 
 def _truncation(bias, belted):
@@ -212,17 +208,16 @@ def _truncation(bias, belted):
                        numbers=numbers)
 
 
-def claim_truncation(sets):
-    """Eqs. 41b, 44: dropping the growing exponentials 'turns out to be reasonably justified'."""
-    return rec.Claim(
-        key='growing_exponentials_dropped', source='section V, Eqs. 41b and 44',
-        claim='"It is an approximation which turns out to be reasonably well justified by '
-              'subsequent calculations"',
-        report='the free waves die out before the top of the wheel',
-        findings=_findings(sets, _truncation),
-        note='A free wave shrinks by exp(−πd) from the patch to the top of the wheel; the tire '
-             "file's weak_decay_threshold is where the model flags weak_wave_decay. Near and "
-             'past the critical speed d is small and the waves reach the top.')
+# Eqs. 41b, 44: dropping the growing exponentials 'turns out to be reasonably justified'.
+TRUNCATION = rec.ClaimSpec(
+    key='growing_exponentials_dropped', source='section V, Eqs. 41b and 44',
+    claim='"It is an approximation which turns out to be reasonably well justified by '
+          'subsequent calculations"',
+    report='the free waves die out before the top of the wheel',
+    find=_truncation,
+    note='A free wave shrinks by exp(−πd) from the patch to the top of the wheel; the tire '
+         "file's weak_decay_threshold is where the model flags weak_wave_decay. Near and "
+         'past the critical speed d is small and the waves reach the top.')
 
 
-CLAIMS = (claim_eq38, claim_moment, claim_shear, claim_truncation)
+CLAIMS = (EQ38, MOMENT, SHEAR, TRUNCATION)

@@ -11,7 +11,6 @@ import numpy as np
 
 from tire_shell_ros.claims import record as rec, sweeps
 from tire_shell_ros.claims.record import (
-    findings as _findings,
     tire_label as _label,
     verdict as _verdict,
 )
@@ -46,12 +45,11 @@ def _omega_per_mph(bias, belted):
         round(v, 2) == 1.32 for v in values.values())), numbers=values)
 
 
-def claim_omega_per_mph(sets):
-    """Eq. 54: Ω = 1.32 rad/s per mph."""
-    return rec.Claim(key='omega_per_mph', source='section VI, Eq. 54',
-                     claim='"Ω = 1.32 rad/sec/mph"', report='1.32 rad/s per mph',
-                     findings=_findings(sets, _omega_per_mph),
-                     note='1 mph / a0 (V = Ω·a0), rounded to two decimals as printed.')
+# Eq. 54: Ω = 1.32 rad/s per mph.
+OMEGA_PER_MPH = rec.ClaimSpec(key='omega_per_mph', source='section VI, Eq. 54',
+                 claim='"Ω = 1.32 rad/sec/mph"', report='1.32 rad/s per mph',
+                 find=_omega_per_mph,
+                 note='1 mph / a0 (V = Ω·a0), rounded to two decimals as printed.')
 
 
 def _bias_forward(bias, belted):
@@ -69,15 +67,14 @@ def _bias_forward(bias, belted):
                        numbers=numbers)
 
 
-def claim_bias_forward(sets):
-    """Fig. 5: the bias ply's edges both move forward with speed."""
-    return rec.Claim(
-        key='fig05_bias_forward_shift', source='section VI, Fig. 5',
-        claim='"the bias ply tire exhibits a forward shift of the contact patch with speed, in '
-              'that the forward and aft edges both move forward with velocity"',
-        report='θF grows, θA shrinks (bias ply)', findings=_findings(sets, _bias_forward),
-        note="Edges at 0 and 120 mph of the sweep, both pressures (θA is the aft edge's "
-             'magnitude: it moves forward when it shrinks).')
+# Fig. 5: the bias ply's edges both move forward with speed.
+BIAS_FORWARD = rec.ClaimSpec(
+    key='fig05_bias_forward_shift', source='section VI, Fig. 5',
+    claim='"the bias ply tire exhibits a forward shift of the contact patch with speed, in '
+          'that the forward and aft edges both move forward with velocity"',
+    report='θF grows, θA shrinks (bias ply)', find=_bias_forward,
+    note="Edges at 0 and 120 mph of the sweep, both pressures (θA is the aft edge's "
+         'magnitude: it moves forward when it shrinks).')
 
 
 def _belted_growth(bias, belted):
@@ -93,13 +90,12 @@ def _belted_growth(bias, belted):
                        verdict=_verdict(all(holds), any(holds)), numbers=numbers)
 
 
-def claim_belted_growth(sets):
-    """Fig. 5: the belted patch grows both ways, more forward."""
-    return rec.Claim(
-        key='fig05_belted_growth', source='section VI, Fig. 5',
-        claim='"the growth of the contact patch occurs in both fore and aft directions, but it '
-              'is greater in the forward direction than in the aft direction" (belted)',
-        report='θF and θA grow, θF more', findings=_findings(sets, _belted_growth))
+# Fig. 5: the belted patch grows both ways, more forward.
+BELTED_GROWTH = rec.ClaimSpec(
+    key='fig05_belted_growth', source='section VI, Fig. 5',
+    claim='"the growth of the contact patch occurs in both fore and aft directions, but it '
+          'is greater in the forward direction than in the aft direction" (belted)',
+    report='θF and θA grow, θF more', find=_belted_growth)
 
 
 def _pressure_longer(bias, belted):
@@ -118,16 +114,15 @@ def _pressure_longer(bias, belted):
     return rec.Finding(text='; '.join(parts), verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_pressure_longer(sets):
-    """Fig. 5: more inflation, longer patch."""
-    return rec.Claim(
-        key='fig05_pressure_longer', source='section VI, Fig. 5',
-        claim='"the influence of inflation pressure is to cause the contact patch lengths to be '
-              'longer as the inflation pressure is increased"',
-        report='40 psi patch longer than 24 psi', findings=_findings(sets, _pressure_longer),
-        note='θF + θA at 40 psi minus at 24 psi. At rest inflation does not enter the patch '
-             '(Eq. 23 has no PA), so the patches are equal there; rolling, the centrifugal '
-             'load WA·PA/(1+KA) of Eq. 22 lengthens the 40 psi one.')
+# Fig. 5: more inflation, longer patch.
+PRESSURE_LONGER = rec.ClaimSpec(
+    key='fig05_pressure_longer', source='section VI, Fig. 5',
+    claim='"the influence of inflation pressure is to cause the contact patch lengths to be '
+          'longer as the inflation pressure is increased"',
+    report='40 psi patch longer than 24 psi', find=_pressure_longer,
+    note='θF + θA at 40 psi minus at 24 psi. At rest inflation does not enter the patch '
+         '(Eq. 23 has no PA), so the patches are equal there; rolling, the centrifugal '
+         'load WA·PA/(1+KA) of Eq. 22 lengthens the 40 psi one.')
 
 
 def _drag_rises(bias, belted):
@@ -144,13 +139,12 @@ def _drag_rises(bias, belted):
     return rec.Finding(text=text, verdict=_verdict(rising, True), numbers=numbers)
 
 
-def claim_drag_rises(sets):
-    """Fig. 7: drag increases with speed."""
-    return rec.Claim(
-        key='fig07_drag_rises', source='section VI, Fig. 7',
-        claim='"generally drag forces, expressed as pounds of force at the axle, increase with '
-              'velocity"', report='drag rises with speed', findings=_findings(sets, _drag_rises),
-        note='The speed of the largest drag on the 0.1 mph sweep, both tires and pressures.')
+# Fig. 7: drag increases with speed.
+DRAG_RISES = rec.ClaimSpec(
+    key='fig07_drag_rises', source='section VI, Fig. 7',
+    claim='"generally drag forces, expressed as pounds of force at the axle, increase with '
+          'velocity"', report='drag rises with speed', find=_drag_rises,
+    note='The speed of the largest drag on the 0.1 mph sweep, both tires and pressures.')
 
 
 def _pressure_drag(bias, belted):
@@ -168,13 +162,12 @@ def _pressure_drag(bias, belted):
                        numbers=numbers)
 
 
-def claim_pressure_drag(sets):
-    """Section VI and Fig. 7: more inflation, more drag."""
-    return rec.Claim(
-        key='fig07_pressure_more_drag', source='section VI, Fig. 7',
-        claim='"The drag forces at higher inflation pressures are greater for constant '
-              'deflection than the drag forces for lower inflation pressures"',
-        report='40 psi drag above 24 psi', findings=_findings(sets, _pressure_drag))
+# Section VI and Fig. 7: more inflation, more drag.
+PRESSURE_DRAG = rec.ClaimSpec(
+    key='fig07_pressure_more_drag', source='section VI, Fig. 7',
+    claim='"The drag forces at higher inflation pressures are greater for constant '
+          'deflection than the drag forces for lower inflation pressures"',
+    report='40 psi drag above 24 psi', find=_pressure_drag)
 
 
 def _belted_more_drag(bias, belted):
@@ -191,13 +184,12 @@ def _belted_more_drag(bias, belted):
                        numbers=numbers)
 
 
-def claim_belted_more_drag(sets):
-    """Fig. 7: the belted tire's viscous drag is the larger one."""
-    return rec.Claim(
-        key='fig07_belted_more_drag', source='section VI, Fig. 7',
-        claim='"in all cases the drag forces associated with the belted tire appear to be '
-              'greater than the drag forces associated with a bias ply tire"',
-        report='belted drag above bias ply', findings=_findings(sets, _belted_more_drag))
+# Fig. 7: the belted tire's viscous drag is the larger one.
+BELTED_MORE_DRAG = rec.ClaimSpec(
+    key='fig07_belted_more_drag', source='section VI, Fig. 7',
+    claim='"in all cases the drag forces associated with the belted tire appear to be '
+          'greater than the drag forces associated with a bias ply tire"',
+    report='belted drag above bias ply', find=_belted_more_drag)
 
 
 def _under_40_psi(bias, belted):
@@ -213,15 +205,14 @@ def _under_40_psi(bias, belted):
     return rec.Finding(text='; '.join(parts), verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_under_40_psi(sets):
-    """Fig. 8: at 24 psi the contact pressure stays under 40 psi in ordinary driving."""
-    return rec.Claim(
-        key='fig08_under_40_psi', source='section VI, Fig. 8',
-        claim='"at the usual inflation of 24 psi, contact pressures would normally not exceed '
-              '40 psi under ordinary driving conditions"',
-        report=f'under {PRESSURE_BOUND_PSI:g} psi in ordinary driving (taken as up to '
-               f'{ORDINARY_DRIVING_MPH:g} mph)',
-        findings=_findings(sets, _under_40_psi))
+# Fig. 8: at 24 psi the contact pressure stays under 40 psi in ordinary driving.
+UNDER_40_PSI = rec.ClaimSpec(
+    key='fig08_under_40_psi', source='section VI, Fig. 8',
+    claim='"at the usual inflation of 24 psi, contact pressures would normally not exceed '
+          '40 psi under ordinary driving conditions"',
+    report=f'under {PRESSURE_BOUND_PSI:g} psi in ordinary driving (taken as up to '
+           f'{ORDINARY_DRIVING_MPH:g} mph)',
+    find=_under_40_psi)
 
 
 def profile(tire, speed_mph, loss, pressure_psi=P24):
@@ -268,15 +259,14 @@ def _static(bias, belted):
     return rec.Finding(text=text, verdict=_verdict(holds), numbers={'bias': b, 'belted': r})
 
 
-def claim_static(sets):
-    """Figs. 9 and 15: at rest the bias ply's patch is longer and higher, its load larger."""
-    return rec.Claim(
-        key='fig09_static_bias_longer_higher', source='section VI, Fig. 9; section VII, Fig. 15',
-        claim='"under static conditions the bias ply tire exhibits a longer contact patch with '
-              'higher pressures than does the belted tire. Hence ... the bias ply tire will '
-              'carry considerably more load"',
-        report='bias ply longer, higher, more load at rest', findings=_findings(sets, _static),
-        note='At rest the loss is off, so Figs. 9 and 15 share their static profiles.')
+# Figs. 9 and 15: at rest the bias ply's patch is longer and higher, its load larger.
+STATIC = rec.ClaimSpec(
+    key='fig09_static_bias_longer_higher', source='section VI, Fig. 9; section VII, Fig. 15',
+    claim='"under static conditions the bias ply tire exhibits a longer contact patch with '
+          'higher pressures than does the belted tire. Hence ... the bias ply tire will '
+          'carry considerably more load"',
+    report='bias ply longer, higher, more load at rest', find=_static,
+    note='At rest the loss is off, so Figs. 9 and 15 share their static profiles.')
 
 
 def _reversal(bias, belted):
@@ -286,15 +276,14 @@ def _reversal(bias, belted):
     return rec.Finding(text=text, verdict=_verdict(holds), numbers={'bias': b, 'belted': r})
 
 
-def claim_reversal(sets):
-    """Fig. 9: at 100 mph the bias ply's patch is the shorter and lower one."""
-    return rec.Claim(
-        key='fig09_100mph_reversal', source='section VI, Fig. 9',
-        claim='"at a rolling velocity of 100 miles per hour the situation has reversed and the '
-              'bias ply tire now exhibits a smaller contact length along with lower contact '
-              'pressures, thus allowing the belted tire to carry considerably greater load"',
-        report='belted longer, higher, more load at 100 mph', findings=_findings(sets, _reversal),
-        note='Viscous law, 24 psi.')
+# Fig. 9: at 100 mph the bias ply's patch is the shorter and lower one.
+REVERSAL = rec.ClaimSpec(
+    key='fig09_100mph_reversal', source='section VI, Fig. 9',
+    claim='"at a rolling velocity of 100 miles per hour the situation has reversed and the '
+          'bias ply tire now exhibits a smaller contact length along with lower contact '
+          'pressures, thus allowing the belted tire to carry considerably greater load"',
+    report='belted longer, higher, more load at 100 mph', find=_reversal,
+    note='Viscous law, 24 psi.')
 
 
 def _rectangles(bias, belted):
@@ -312,16 +301,15 @@ def _rectangles(bias, belted):
     return rec.Finding(text='; '.join(parts), verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_rectangles(sets):
-    """Fig. 9: the static distributions are symmetric near-rectangles."""
-    return rec.Claim(
-        key='fig09_static_rectangles', source='section VI, Fig. 9',
-        claim='"The static pressure distributions are symmetric and come close to being '
-              'rectangles"',
-        report='symmetric, nearly rectangular', findings=_findings(sets, _rectangles),
-        note="Fill: ∫p dx over the rectangle of the patch's length and peak pressure; "
-             '"close to a rectangle" taken as at least '
-             f'{rec.percent(RECTANGLE_FILL, signed=False)}.')
+# Fig. 9: the static distributions are symmetric near-rectangles.
+RECTANGLES = rec.ClaimSpec(
+    key='fig09_static_rectangles', source='section VI, Fig. 9',
+    claim='"The static pressure distributions are symmetric and come close to being '
+          'rectangles"',
+    report='symmetric, nearly rectangular', find=_rectangles,
+    note="Fill: ∫p dx over the rectangle of the patch's length and peak pressure; "
+         '"close to a rectangle" taken as at least '
+         f'{rec.percent(RECTANGLE_FILL, signed=False)}.')
 
 
 def _shifted(bias, belted):
@@ -339,15 +327,14 @@ def _shifted(bias, belted):
     return rec.Finding(text='; '.join(parts), verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_shifted(sets):
-    """Fig. 9: at 100 mph the distribution peaks higher and shifts forward."""
-    return rec.Claim(
-        key='fig09_100mph_forward', source='section VI, Fig. 9',
-        claim='"the dynamic pressure distributions evaluated at 100 miles per hour show rather '
-              'large differences between the peak pressure ... and the inflation pressure. In '
-              'addition, the entire pressure distribution has shifted forward"',
-        report='higher peak, centre of pressure ahead of the axle',
-        findings=_findings(sets, _shifted), note='Viscous law, 24 psi; centre ∫x·p dx / ∫p dx.')
+# Fig. 9: at 100 mph the distribution peaks higher and shifts forward.
+SHIFTED = rec.ClaimSpec(
+    key='fig09_100mph_forward', source='section VI, Fig. 9',
+    claim='"the dynamic pressure distributions evaluated at 100 miles per hour show rather '
+          'large differences between the peak pressure ... and the inflation pressure. In '
+          'addition, the entire pressure distribution has shifted forward"',
+    report='higher peak, centre of pressure ahead of the axle',
+    find=_shifted, note='Viscous law, 24 psi; centre ∫x·p dx / ∫p dx.')
 
 
 def _d_drops(bias, belted):
@@ -365,15 +352,14 @@ def _d_drops(bias, belted):
                        verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_d_drops(sets):
-    """Fig. 10: d drops abruptly from 20 to 100 mph."""
-    return rec.Claim(
-        key='fig10_d_drops', source='section VI, Fig. 10',
-        claim='"it drops very abruptly from a relatively high value of 20 miles per hour to a '
-              'small value at 100 miles per hour"',
-        report='d large at 20 mph, small at 100 mph', findings=_findings(sets, _d_drops),
-        note='"Small": below the d at which a wave keeps more than the tire file\'s '
-             'weak_decay_threshold of its size at the top of the wheel, exp(−πd).')
+# Fig. 10: d drops abruptly from 20 to 100 mph.
+D_DROPS = rec.ClaimSpec(
+    key='fig10_d_drops', source='section VI, Fig. 10',
+    claim='"it drops very abruptly from a relatively high value of 20 miles per hour to a '
+          'small value at 100 miles per hour"',
+    report='d large at 20 mph, small at 100 mph', find=_d_drops,
+    note='"Small": below the d at which a wave keeps more than the tire file\'s '
+         'weak_decay_threshold of its size at the top of the wheel, exp(−πd).')
 
 
 def _b_fwd_rises(bias, belted):
@@ -390,12 +376,11 @@ def _b_fwd_rises(bias, belted):
     return rec.Finding(text='; '.join(parts), verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_b_fwd_rises(sets):
-    """Fig. 10: b_F rises fast with speed."""
-    return rec.Claim(
-        key='fig10_b_fwd_rises', source='section VI, Fig. 10',
-        claim='"The forward wave number ... increases rapidly with velocity"',
-        report='b_F rising (plotted at one tenth scale)', findings=_findings(sets, _b_fwd_rises))
+# Fig. 10: b_F rises fast with speed.
+B_FWD_RISES = rec.ClaimSpec(
+    key='fig10_b_fwd_rises', source='section VI, Fig. 10',
+    claim='"The forward wave number ... increases rapidly with velocity"',
+    report='b_F rising (plotted at one tenth scale)', find=_b_fwd_rises)
 
 
 def _deflection_free(bias, belted):
@@ -415,18 +400,17 @@ def _deflection_free(bias, belted):
                        numbers={'max_difference': worst})
 
 
-def claim_deflection_free(sets):
-    """End of section VI: wave numbers, d and the critical speed do not depend on deflection."""
-    return rec.Claim(
-        key='waves_independent_of_deflection', source='section VI, end',
-        claim='"the forward and aft wave numbers and the damping constant d ... are independent '
-              'of the deflection imposed on a tire ... the critical speed ... is quite '
-              'independent of the load"',
-        report='independent of deflection', findings=_findings(sets, _deflection_free),
-        note='Eqs. 38-40 hold WA, KA and CWA only; inflation does not enter them either.')
+# End of section VI: wave numbers, d and the critical speed do not depend on deflection.
+DEFLECTION_FREE = rec.ClaimSpec(
+    key='waves_independent_of_deflection', source='section VI, end',
+    claim='"the forward and aft wave numbers and the damping constant d ... are independent '
+          'of the deflection imposed on a tire ... the critical speed ... is quite '
+          'independent of the load"',
+    report='independent of deflection', find=_deflection_free,
+    note='Eqs. 38-40 hold WA, KA and CWA only; inflation does not enter them either.')
 
 
-CLAIMS = (claim_omega_per_mph, claim_bias_forward, claim_belted_growth, claim_pressure_longer,
-          claim_drag_rises, claim_pressure_drag, claim_belted_more_drag, claim_under_40_psi,
-          claim_static, claim_reversal, claim_rectangles, claim_shifted, claim_d_drops,
-          claim_b_fwd_rises, claim_deflection_free)
+CLAIMS = (OMEGA_PER_MPH, BIAS_FORWARD, BELTED_GROWTH, PRESSURE_LONGER,
+          DRAG_RISES, PRESSURE_DRAG, BELTED_MORE_DRAG, UNDER_40_PSI,
+          STATIC, REVERSAL, RECTANGLES, SHIFTED, D_DROPS,
+          B_FWD_RISES, DEFLECTION_FREE)

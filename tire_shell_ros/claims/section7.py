@@ -11,7 +11,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from tire_shell_ros.claims import record as rec, section6, sweeps
-from tire_shell_ros.claims.record import findings as _findings, verdict as _verdict
+from tire_shell_ros.claims.record import verdict as _verdict
 from tire_shell_ros.model import STRUCTURAL, VISCOUS
 from tire_shell_ros.model.units import INCH_m, LBF_N, PSI_Pa
 
@@ -63,18 +63,17 @@ def _patch(bias, belted):
                                         forward or spreads or pronounced), numbers=numbers)
 
 
-def claim_patch(sets):
-    """Fig. 11: the bias ply's patch moves forward then spreads; the belted one grows more."""
-    return rec.Claim(
-        key='fig11_patch', source='section VII, Fig. 11',
-        claim='"increasing velocity first causes the contact patch to move forward and finally '
-              'to spread out in extent. For the lower value of dimensionless foundation '
-              'modulus ... this effect is extremely pronounced"',
-        report='bias ply: forward, then longer; belted: much longer',
-        findings=_findings(sets, _patch),
-        note='Centre (θF − θA)/2 at rest and at the rolling limit; growth of θF + θA from the '
-             'rolling limit to 120 mph. The rate-independent loss shifts the patch at once on '
-             'rolling, not gradually.')
+# Fig. 11: the bias ply's patch moves forward then spreads; the belted one grows more.
+PATCH = rec.ClaimSpec(
+    key='fig11_patch', source='section VII, Fig. 11',
+    claim='"increasing velocity first causes the contact patch to move forward and finally '
+          'to spread out in extent. For the lower value of dimensionless foundation '
+          'modulus ... this effect is extremely pronounced"',
+    report='bias ply: forward, then longer; belted: much longer',
+    find=_patch,
+    note='Centre (θF − θA)/2 at rest and at the rolling limit; growth of θF + θA from the '
+         'rolling limit to 120 mph. The rate-independent loss shifts the patch at once on '
+         'rolling, not gradually.')
 
 
 def _load_rates(bias, belted):
@@ -88,13 +87,12 @@ def _load_rates(bias, belted):
                        numbers={k: {'load_gain_N': v} for k, v in gains.items()})
 
 
-def claim_load_rates(sets):
-    """Fig. 12: the bias ply's load grows more slowly with speed than the belted one's."""
-    return rec.Claim(
-        key='fig12_load_rates', source='section VII, Fig. 12',
-        claim='"the bias ply tire generally increases its load carrying capacity at fixed '
-              'deflection at a slower rate than does the belted tire"',
-        report='belted load rises faster', findings=_findings(sets, _load_rates))
+# Fig. 12: the bias ply's load grows more slowly with speed than the belted one's.
+LOAD_RATES = rec.ClaimSpec(
+    key='fig12_load_rates', source='section VII, Fig. 12',
+    claim='"the bias ply tire generally increases its load carrying capacity at fixed '
+          'deflection at a slower rate than does the belted tire"',
+    report='belted load rises faster', find=_load_rates)
 
 
 def _bias_dip(bias, belted):
@@ -111,18 +109,17 @@ def _bias_dip(bias, belted):
                                 'least_load_mph': low})
 
 
-def claim_bias_dip(sets):
-    """Fig. 12: the bias ply's load falls up to about 20 mph, then rises."""
-    return rec.Claim(
-        key='fig12_bias_dip', source='section VII, Fig. 12',
-        claim='"the bias ply tire exhibits the rather interesting phenomena of decreasing in its '
-              'load carrying capabilities up to about 20 miles an hour, at which point its load '
-              'starts to increase"',
-        report='least load near 20 mph', findings=_findings(sets, _bias_dip),
-        note='The report computed at rest and every 20 mph ("the 20 mile per hour calculated '
-             'point", Fig. 13). The loss is fully on at any speed above rest, so the model\'s '
-             'load drops on rolling and rises from there: sampled every 20 mph, that is a dip '
-             'to 20 mph.')
+# Fig. 12: the bias ply's load falls up to about 20 mph, then rises.
+BIAS_DIP = rec.ClaimSpec(
+    key='fig12_bias_dip', source='section VII, Fig. 12',
+    claim='"the bias ply tire exhibits the rather interesting phenomena of decreasing in its '
+          'load carrying capabilities up to about 20 miles an hour, at which point its load '
+          'starts to increase"',
+    report='least load near 20 mph', find=_bias_dip,
+    note='The report computed at rest and every 20 mph ("the 20 mile per hour calculated '
+         'point", Fig. 13). The loss is fully on at any speed above rest, so the model\'s '
+         'load drops on rolling and rises from there: sampled every 20 mph, that is a dip '
+         'to 20 mph.')
 
 
 def _drag_peak(bias, belted):
@@ -142,16 +139,15 @@ def _drag_peak(bias, belted):
     return rec.Finding(text='; '.join(texts), verdict=_verdict(all(holds)), numbers=numbers)
 
 
-def claim_drag_peak(sets):
-    """Fig. 13: structural drag peaks at low speed (the 20 mph point) and falls."""
-    return rec.Claim(
-        key='fig13_drag_peak', source='section VII, Fig. 13',
-        claim='"The hysteresis loss law seems to predict the drag forces which peak at lower '
-              'velocities, such as represented here by the 20 mile per hour calculated point, '
-              'and then decrease as speed becomes greater"',
-        report='peak at the 20 mph point, then falling', findings=_findings(sets, _drag_peak),
-        note="At rest there is no loss and no drag (Eq. 56), so at the report's 20 mph "
-             'sampling the peak shows at its first rolling point.')
+# Fig. 13: structural drag peaks at low speed (the 20 mph point) and falls.
+DRAG_PEAK = rec.ClaimSpec(
+    key='fig13_drag_peak', source='section VII, Fig. 13',
+    claim='"The hysteresis loss law seems to predict the drag forces which peak at lower '
+          'velocities, such as represented here by the 20 mile per hour calculated point, '
+          'and then decrease as speed becomes greater"',
+    report='peak at the 20 mph point, then falling', find=_drag_peak,
+    note="At rest there is no loss and no drag (Eq. 56), so at the report's 20 mph "
+         'sampling the peak shows at its first rolling point.')
 
 
 def drag_crossings(bias, belted, g=None):
@@ -231,22 +227,21 @@ def _belted_lower(bias, belted):
                                     max(own_cross) if own_cross else None})
 
 
-def claim_belted_lower(sets):
-    """Fig. 13: the belted tire's structural drag is below the bias ply's at all speeds."""
-    return rec.Claim(
-        key='fig13_belted_lower_drag', source='section VII, Fig. 13',
-        claim='"the drag forces exhibited by the particular model representing a belted tire are '
-              'considerably less for all speeds than the corresponding drag forces for a bias ply '
-              'tire"',
-        report='belted drag below bias ply at all speeds',
-        findings=_findings(sets, _belted_lower),
-        note='Section VII sets g so that the structural losses are "approximately the same '
-             'magnitude as predicted by the viscous mechanism". With one g for both tires the '
-             "belted drag is the larger at low speed; it is below the bias ply's everywhere "
-             f'only for a g that makes the structural drag more than {SAME_MAGNITUDE:g}× the '
-             "viscous one; with each tire's g matched to its own viscous drag (the belted's "
-             'viscous drag is the larger, Fig. 7) the belted drag is the larger at low speed '
-             'too. Crossings on the 0.1 mph sweep; g found by bisection (G_XTOL) and brentq.')
+# Fig. 13: the belted tire's structural drag is below the bias ply's at all speeds.
+BELTED_LOWER = rec.ClaimSpec(
+    key='fig13_belted_lower_drag', source='section VII, Fig. 13',
+    claim='"the drag forces exhibited by the particular model representing a belted tire are '
+          'considerably less for all speeds than the corresponding drag forces for a bias ply '
+          'tire"',
+    report='belted drag below bias ply at all speeds',
+    find=_belted_lower,
+    note='Section VII sets g so that the structural losses are "approximately the same '
+         'magnitude as predicted by the viscous mechanism". With one g for both tires the '
+         "belted drag is the larger at low speed; it is below the bias ply's everywhere "
+         f'only for a g that makes the structural drag more than {SAME_MAGNITUDE:g}× the '
+         "viscous one; with each tire's g matched to its own viscous drag (the belted's "
+         'viscous drag is the larger, Fig. 7) the belted drag is the larger at low speed '
+         'too. Crossings on the 0.1 mph sweep; g found by bisection (G_XTOL) and brentq.')
 
 
 def _pressure_grows(bias, belted):
@@ -262,14 +257,13 @@ def _pressure_grows(bias, belted):
     return rec.Finding(text=text, verdict=_verdict(holds, all(rising)), numbers=numbers)
 
 
-def claim_pressure_grows(sets):
-    """Fig. 14: the maximum pressure builds up with speed, the belted one's faster."""
-    return rec.Claim(
-        key='fig14_pressure_grows', source='section VII, Fig. 14',
-        claim='"the maximum contact pressure for the belted tire grows more rapidly ... the '
-              'general trend is for the contact pressure to build up as the tire increases in '
-              'its rolling speed"',
-        report='rising, belted faster', findings=_findings(sets, _pressure_grows))
+# Fig. 14: the maximum pressure builds up with speed, the belted one's faster.
+PRESSURE_GROWS = rec.ClaimSpec(
+    key='fig14_pressure_grows', source='section VII, Fig. 14',
+    claim='"the maximum contact pressure for the belted tire grows more rapidly ... the '
+          'general trend is for the contact pressure to build up as the tire increases in '
+          'its rolling speed"',
+    report='rising, belted faster', find=_pressure_grows)
 
 
 def _exceeds(bias, belted):
@@ -294,20 +288,19 @@ def _exceeds(bias, belted):
                                 'bias': b, 'belted': r})
 
 
-def claim_exceeds(sets):
-    """Fig. 15: at 100 mph the belted pressure considerably exceeds the bias ply's."""
-    return rec.Claim(
-        key='fig15_belted_exceeds', source='section VII, Fig. 15',
-        claim='"at 100 miles per hour the pressure distribution for the belted tire now exceeds '
-              'considerably the pressure distribution for the bias ply tire. Further, the '
-              'contact patch for the belted tire is now longer with the result that at speed it '
-              'carries much greater load"',
-        report='belted pressure considerably higher, patch longer, load much greater',
-        findings=_findings(sets, _exceeds),
-        note=f'"Considerably" taken as at least {rec.percent(CONSIDERABLY, signed=False)} on '
-             "average over the part of the road both patches cover; the report's own 120 mph "
-             'maxima (49 and 43 psi) differ by 14 %.')
+# Fig. 15: at 100 mph the belted pressure considerably exceeds the bias ply's.
+EXCEEDS = rec.ClaimSpec(
+    key='fig15_belted_exceeds', source='section VII, Fig. 15',
+    claim='"at 100 miles per hour the pressure distribution for the belted tire now exceeds '
+          'considerably the pressure distribution for the bias ply tire. Further, the '
+          'contact patch for the belted tire is now longer with the result that at speed it '
+          'carries much greater load"',
+    report='belted pressure considerably higher, patch longer, load much greater',
+    find=_exceeds,
+    note=f'"Considerably" taken as at least {rec.percent(CONSIDERABLY, signed=False)} on '
+         "average over the part of the road both patches cover; the report's own 120 mph "
+         'maxima (49 and 43 psi) differ by 14 %.')
 
 
-CLAIMS = (claim_patch, claim_load_rates, claim_bias_dip, claim_drag_peak, claim_belted_lower,
-          claim_pressure_grows, claim_exceeds)
+CLAIMS = (PATCH, LOAD_RATES, BIAS_DIP, DRAG_PEAK, BELTED_LOWER,
+          PRESSURE_GROWS, EXCEEDS)
