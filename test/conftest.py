@@ -67,6 +67,15 @@ def ros_env():
     return env
 
 
+@pytest.fixture
+def env(tmp_path):
+    """Return an environment for child processes with a table cache of the test's own."""
+    out = dict(os.environ)
+    out['TIRE_SHELL_CACHE'] = str(tmp_path / 'cache')
+    out['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return out
+
+
 def pytest_configure(config):
     """Register the markers the suite uses, so a typo in one is an error, not a new mark."""
     config.addinivalue_line('markers', 'linter: style checks (ruff with the ament rules)')

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
+from table_files import members, write_small_table
 from tire_shell_ros import paths
 from tire_shell_ros.bounded_yaml import load_bounded_yaml, MAX_DEPTH, MAX_NODES, YamlRefused
 from tire_shell_ros.table import build_table, GridSpec, table_file, TableError, TireTable
@@ -45,14 +46,6 @@ class Result:
     def __repr__(self):
         return (f'Result(rc={self.returncode}, peak={self.peak_mb:.0f} MB, '
                 f'stderr={self.stderr[-2000:]!r})')
-
-
-@pytest.fixture
-def env(tmp_path):
-    out = dict(os.environ)
-    out['TIRE_SHELL_CACHE'] = str(tmp_path / 'cache')
-    out['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    return out
 
 
 # Runs argv[3:] and writes "exit code, peak RSS [kB]" of that child to argv[1]; kills it after
@@ -299,16 +292,7 @@ def test_calibrate_refuses_bad_numbers_and_targets(cli, tmp_path):
 
 @pytest.fixture(scope='module')
 def good(tmp_path_factory):
-    table = build_table(load_tire('bias_ply_7.50x14'), 'viscous',
-                        GridSpec(n_omega=5, n_pressure=2, n_contact=4))
-    path = tmp_path_factory.mktemp('tables') / 'good.npz'
-    table.save(path)
-    return path
-
-
-def members(path):
-    with np.load(path, allow_pickle=False) as npz:
-        return {k: npz[k].copy() for k in npz.files}
+    return write_small_table(tmp_path_factory.mktemp('tables') / 'good.npz')
 
 
 def npy(array):

@@ -1,7 +1,6 @@
 """``tire-shell build-table`` / ``lookup`` through the installed script, and the default cache."""
 
 import json
-import os
 import subprocess
 import warnings
 
@@ -15,14 +14,6 @@ from tire_shell_ros.tire_file import load_tire
 CONTRACT = ('theta0', 'theta_fwd', 'theta_aft', 'x_fwd_m', 'x_aft_m', 'load_N', 'drag_N',
             'moment_Nm', 'max_pressure_Pa', 'decay_d', 'wavenumber_fwd', 'wavenumber_aft',
             'critical_speed_mps', 'Omega', 'WA', 'CWA', 'KA', 'PA', 'flags')
-
-
-@pytest.fixture
-def env(tmp_path):
-    out = dict(os.environ)
-    out['TIRE_SHELL_CACHE'] = str(tmp_path / 'cache')
-    out['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    return out
 
 
 def run(venv_bin, env, *args):

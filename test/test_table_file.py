@@ -7,22 +7,14 @@ import zipfile
 import numpy as np
 import pytest
 
+from table_files import members, write_small_table
 from tire_shell_ros.table import build_table, GridSpec, table_file, TableError, TireTable
 from tire_shell_ros.tire_file import load_tire
 
 
 @pytest.fixture(scope='module')
 def good(tmp_path_factory):
-    tire = load_tire('bias_ply_7.50x14')
-    table = build_table(tire, 'viscous', GridSpec(n_omega=5, n_pressure=2, n_contact=4))
-    path = tmp_path_factory.mktemp('tables') / 'good.npz'
-    table.save(path)
-    return path
-
-
-def members(path):
-    with np.load(path, allow_pickle=False) as npz:
-        return {k: npz[k].copy() for k in npz.files}
+    return write_small_table(tmp_path_factory.mktemp('tables') / 'good.npz')
 
 
 def write(path, arrays):
