@@ -29,6 +29,7 @@ import pytest
 from tire_shell_ros import paths
 from tire_shell_ros.bag import BagFormatError, BagReader, BagWriter
 from tire_shell_ros.bag.errors import BagError, BagExistsError
+from tire_shell_ros.bag.folder import _temporary  # how every new file is written
 from tire_shell_ros.bag.process import process_bag
 from tire_shell_ros.bag.tire_messages import (
     decode_multiarray,
@@ -37,7 +38,6 @@ from tire_shell_ros.bag.tire_messages import (
     encode_wrench_stamped,
 )
 from tire_shell_ros.bag.tire_table import (
-    _temporary,
     COLUMNS,
     default_table_path,
     pair_stamps,

@@ -20,9 +20,11 @@ the folder's own bag files, or a link standing at its name, never what a link po
 
 from collections.abc import Callable, Iterator
 import contextlib
+import errno
 import io
 import os
 import pathlib
+import re
 import secrets
 import shutil
 import stat
@@ -123,26 +125,70 @@ def open_new(path: Path) -> io.FileIO:
     return io.FileIO(create_new(path), 'wb', closefd=True)
 
 
+# A file being written goes under ``.<name>.<2 x TEMPORARY_TOKEN_BYTES hex digits>.tmp``
+# beside its final name (``temporary_pattern``).
+TEMPORARY_TOKEN_BYTES = 6
+
+
+def temporary_pattern(name: str) -> re.Pattern:
+    """Return the regex of the temporary names a file ``name`` is written under."""
+    return re.compile(rf'\.{re.escape(name)}\.[0-9a-f]{{{2 * TEMPORARY_TOKEN_BYTES}}}\.tmp')
+
+
 def _temporary(path: pathlib.Path) -> tuple[pathlib.Path, int]:
     """Create a new temporary file beside ``path``: (its path, descriptor)."""
     while True:
-        tmp = path.with_name(f'.{path.name}.{secrets.token_hex(6)}.tmp')
+        tmp = path.with_name(f'.{path.name}.{secrets.token_hex(TEMPORARY_TOKEN_BYTES)}.tmp')
         try:
             return tmp, create_new(tmp)
         except FileExistsError:
             continue
 
 
-def replace_file(path: Path, write: Callable[[BinaryIO], Any]) -> pathlib.Path:
+def install_file(new: Path, path: Path, *, overwrite: bool) -> None:
+    """
+    Give the finished file ``new`` the name ``path`` in one step; ``new`` is gone after.
+
+    With ``overwrite`` whatever is at ``path`` (a file, a link) is replaced, never written
+    through. Without, nothing at ``path`` is ever replaced: ``new`` is hard-linked there, so a
+    file that appeared meanwhile is found too (renamed where the file system has no hard
+    links, after a check).
+
+    Raises
+    ------
+    FileExistsError
+        Without ``overwrite``, if anything is at ``path`` (``new`` is left as it was).
+
+    """
+    if overwrite:
+        os.replace(new, path)
+        return
+    try:
+        os.link(new, path, follow_symlinks=False)
+    except FileExistsError:
+        raise
+    except OSError:
+        if os.path.lexists(path):
+            raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), str(path)) from None
+        os.rename(new, path)            # no hard links on this file system
+        return
+    os.unlink(new)
+
+
+def replace_file(path: Path, write: Callable[[BinaryIO], Any], *,
+                 overwrite: bool = True) -> pathlib.Path:
     """
     Write a file as a new one: ``write(stream)`` into a temporary, fsync, rename onto ``path``.
 
     Whatever is at ``path`` (a file, a link) is replaced, never written into; readers see the
-    old file or the whole new one. On any failure the temporary is removed and ``path`` is
+    old file or the whole new one. With ``overwrite=False`` an existing ``path`` is kept
+    instead (``install_file``). On any failure the temporary is removed and ``path`` is
     untouched.
 
     Raises
     ------
+    FileExistsError
+        With ``overwrite=False``, if anything is at ``path``.
     OSError
         From creating, writing, syncing or renaming (the caller names the file).
 
@@ -154,7 +200,7 @@ def replace_file(path: Path, write: Callable[[BinaryIO], Any]) -> pathlib.Path:
             write(stream)
             stream.flush()
             os.fsync(stream.fileno())
-        os.replace(tmp, path)
+        install_file(tmp, path, overwrite=overwrite)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -27,13 +27,10 @@ runs give byte-identical files. A table is written under a temporary name in its
 renamed when complete; an existing file is refused unless ``overwrite``.
 """
 
-import contextlib
 import csv
 import io
 import os
 import pathlib
-import re
-import secrets
 
 import numpy as np
 import pyarrow as pa
@@ -41,6 +38,7 @@ import pyarrow.parquet as pq
 
 from tire_shell_ros.bag import folder
 from tire_shell_ros.bag.errors import BagError, BagExistsError, BagFormatError, BagWriteError
+from tire_shell_ros.bag.folder import temporary_pattern  # a table is written as any file
 from tire_shell_ros.bag.reader import BagReader
 from tire_shell_ros.bag.tire_messages import decode_multiarray
 from tire_shell_ros.model.flags import flag_names
@@ -256,44 +254,6 @@ def write_csv(columns, stream):
 WRITERS = {'parquet': write_parquet, 'csv': write_csv}
 
 
-# A table's temporary name: ``.<name>.<12 hex digits>.tmp`` beside it (``temporary_pattern``).
-_TOKEN_BYTES = 6
-
-
-def temporary_pattern(table_name):
-    """Return the regex of the temporary names a table ``table_name`` is written under."""
-    return re.compile(rf'\.{re.escape(table_name)}\.[0-9a-f]{{{2 * _TOKEN_BYTES}}}\.tmp')
-
-
-def _temporary(path):
-    """Create a new temporary file beside ``path``: (its path, descriptor)."""
-    while True:
-        tmp = path.with_name(f'.{path.name}.{secrets.token_hex(_TOKEN_BYTES)}.tmp')
-        try:
-            return tmp, folder.create_new(tmp)
-        except FileExistsError:
-            continue
-
-
-def _install(tmp, path, overwrite):
-    """Give the finished temporary its name: replace what is there, or refuse to."""
-    if overwrite:
-        os.replace(tmp, path)           # a link at path is replaced, never written through
-        return
-    try:
-        os.link(tmp, path, follow_symlinks=False)
-    except FileExistsError:
-        raise TableExistsError(f'{quote_path(path)} exists; use overwrite to replace '
-                               'it') from None
-    except OSError:
-        if os.path.lexists(path):
-            raise TableExistsError(f'{quote_path(path)} exists; use overwrite to replace '
-                                   'it') from None
-        os.rename(tmp, path)            # no hard links on this file system
-        return
-    os.unlink(tmp)
-
-
 def check_target(table_path, fmt, overwrite=False, bag_path=None):
     """
     Refuse a bad format, a table inside the bag, or an existing table, before any work.
@@ -338,23 +298,14 @@ def write_columns(columns, table_path, fmt, *, overwrite=False):
     check_target(table_path, fmt, overwrite)
     path = pathlib.Path(table_path)
     try:
-        tmp, fd = _temporary(path)
+        folder.replace_file(path, lambda stream: WRITERS[fmt](columns, stream),
+                            overwrite=overwrite)
+    except FileExistsError:
+        raise TableExistsError(f'{quote_path(path)} exists; use overwrite to replace '
+                               'it') from None
     except OSError as exc:
         raise BagWriteError(f'{quote_path(path)}: cannot write the table: '
                             f'{exc.strerror or exc}') from None
-    try:
-        with open(fd, 'wb', closefd=True) as stream:
-            WRITERS[fmt](columns, stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        _install(tmp, path, overwrite)
-    except OSError as exc:
-        raise BagWriteError(f'{quote_path(path)}: cannot write the table: '
-                            f'{exc.strerror or exc}') from None
-    finally:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-    folder.sync_folder(path.parent)
 
 
 def write_table(bag_path, table_path, fmt, *, overwrite=False):

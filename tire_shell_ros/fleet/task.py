@@ -224,19 +224,11 @@ def _staging_folder(out):
 def _install_file(new, target, replace):
     """Give a finished file its name; return True if an identical earlier one was kept."""
     try:
-        if replace:
-            os.replace(new, target)
-            return False
         try:
-            os.link(new, target, follow_symlinks=False)
+            folder.install_file(new, target, overwrite=replace)
             return False
         except FileExistsError:
             return _keep_identical(new, target)
-        except OSError:
-            if os.path.lexists(target):
-                return _keep_identical(new, target)
-            os.rename(new, target)        # a file system without hard links
-            return False
     except OSError as exc:
         raise BagWriteError(f'{quote_path(target)}: cannot write it: '
                             f'{exc.strerror or exc}') from None
@@ -274,11 +266,11 @@ def _keep_identical(new, target):
 
 
 # Staging folders (tempfile.mkdtemp: 8 characters of [a-z0-9_]) and the table writer's
-# temporary files (bag.tire_table: 12 hex digits), per output name.
+# temporary files (bag.folder.temporary_pattern), per output name.
 def _leftover_patterns(name):
     escaped = re.escape(name)
     return (re.compile(rf'\.{escaped}\.[a-z0-9_]{{8}}\.partial'),
-            re.compile(rf'\.{escaped}\.[0-9a-f]{{12}}\.tmp'))
+            folder.temporary_pattern(name))
 
 
 def remove_leftovers(tasks):
