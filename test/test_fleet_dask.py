@@ -15,6 +15,7 @@ import os
 import pathlib
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -76,6 +77,9 @@ def cluster(tmp_path_factory):
         for k in range(2):
             processes.append(start([DASK, 'worker', address, '--host', '127.0.0.1',
                                     '--nthreads', '1', '--nworkers', '1', '--no-dashboard',
+                                    # its HTTP server (health, metrics) runs without the
+                                    # dashboard too, on every interface unless told
+                                    '--dashboard-address', '127.0.0.1:0',
                                     '--name', f'w{k}', '--death-timeout', '60',
                                     '--local-directory', root / f'w{k}'], log))
         client = Client(address, timeout=30, set_as_default=False)
@@ -218,3 +222,69 @@ def test_a_scheduler_without_workers_is_named_within_the_timeout(tmp_path, refer
     assert f"the Dask scheduler at '{address}' has no worker after 1 s" in err
     assert f'dask worker {address}' in err and 'Traceback' not in err
     assert not out.exists()
+
+
+def readme_cluster_commands(source_root):
+    """Return the three lines of the README's cluster example (scheduler, worker, process)."""
+    text = (source_root / 'README.md').read_text()
+    block = text.split('### Many bags, and tables for analysis', 1)[1]
+    block = block.split('```bash\n', 1)[1].split('```', 1)[0]
+    lines = [line.split('#', 1)[0].split() for line in block.splitlines() if line.strip()]
+    assert [line[:2] for line in lines] == [['dask', 'scheduler'], ['dask', 'worker'],
+                                            ['tire-shell', 'process']], lines
+    return lines
+
+
+def test_the_readme_cluster_commands_run_as_printed(source_root, tmp_path):
+    """
+    The README's three lines, on 127.0.0.1 and a free port, with the sample drive as /fleet.
+
+    They are for a network; here every server must be on 127.0.0.1, so the worker also gets
+    ``--host`` and both get ``--dashboard-address`` (their HTTP servers run without the
+    dashboard too, on every interface unless told).
+    """
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        port = probe.getsockname()[1]
+    drives = tmp_path / 'drives'
+    drives.mkdir()
+    shutil.copytree(SAMPLE, drives / 'monday')
+    shutil.copytree(SAMPLE, drives / 'tuesday')
+    out = tmp_path / 'out'
+    swap = {'HOST': '127.0.0.1', '8786': str(port), '/fleet/drives': str(drives),
+            '/fleet/out': str(out)}
+
+    loopback = {'scheduler': ['--dashboard-address', '127.0.0.1:0'],
+                'worker': ['--host', '127.0.0.1', '--dashboard-address', '127.0.0.1:0']}
+
+    def as_run(words):
+        text = ' '.join(words)
+        for printed, here in swap.items():
+            text = text.replace(printed, here)
+        words = text.split()
+        return words + loopback.get(words[1], []) if words[0] == 'dask' else words
+
+    scheduler_line, worker_line, process_line = readme_cluster_commands(source_root)
+    executables = {'dask': DASK, 'tire-shell': TIRE_SHELL}
+    log = open(tmp_path / 'cluster.log', 'wb')
+    processes = []
+    try:
+        for words in (scheduler_line, worker_line):
+            words = as_run(words)
+            processes.append(start([executables[words[0]], *words[1:]], log))
+            if words[1] == 'scheduler':
+                client = Client(f'tcp://127.0.0.1:{port}', timeout=START_TIMEOUT_S,
+                                set_as_default=False)
+        client.wait_for_workers(4, timeout=START_TIMEOUT_S)   # --nworkers 4, as printed
+        client.close()
+        words = as_run(process_line)
+        done = subprocess.run([str(executables[words[0]]), *words[1:]], capture_output=True,
+                              text=True, timeout=600)
+    finally:
+        for process in reversed(processes):
+            stop(process)
+        log.close()
+    assert done.returncode == 0, done.stderr
+    for name in ('monday', 'tuesday'):
+        assert (out / name / f'{name}_0.mcap').is_file()
+        assert (out / f'{name}.parquet').is_file()
